@@ -1,0 +1,48 @@
+# Active-suspension tool chain: codegen (Python) -> firmware (C) -> HIL bench (Python over CAN).
+# `make demo` and `make test` are the two commands a fresh machine needs (README.md).
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+VENV    := .venv
+PY      := $(CURDIR)/$(VENV)/bin/python
+export PYTHONPATH := $(CURDIR)
+BUILD   := $(CURDIR)/build
+VEHICLE ?= codegen/vehicles/paper.toml
+VENV_STAMP := $(VENV)/.installed
+
+.PHONY: help venv demo test lint bench clean
+
+help:
+	@echo "make demo        regenerate, build, run the bench scenarios and print the comparison"
+	@echo "make test        everything CI runs"
+	@echo "make regen       write firmware/generated/ from VEHICLE=$(VEHICLE)"
+	@echo "make regen-check fail when firmware/generated/ is stale"
+	@echo "make firmware    build/firmware/suspension-ecu (Linux SocketCAN)"
+	@echo "make cross       build/cortex-m4/suspension-ecu.elf"
+	@echo "make cross-test  the control core on an emulated Cortex-M4 against the host build"
+	@echo "make hil SCENARIO=name [VEHICLE=file]   one bench run over CAN"
+	@echo "make bench       speed and size figures into build/bench/results.json"
+
+venv: $(VENV_STAMP)
+$(VENV_STAMP): requirements.txt
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install -q --upgrade pip
+	$(VENV)/bin/pip install -q -r requirements.txt
+	touch $@
+
+include codegen/codegen.mk
+include firmware/firmware.mk
+include hil/hil.mk
+
+lint: $(VENV_STAMP)
+	$(VENV)/bin/ruff check codegen hil tests
+
+test: lint regen-check test-codegen test-firmware cross-test test-hil
+	@echo "make test: all suites passed"
+
+bench: $(VENV_STAMP) bench-parts
+	$(PY) -m tools.merge_bench $(BUILD)/bench
+
+clean:
+	rm -rf build
