@@ -1,0 +1,1 @@
+"""Design pipeline: vehicle file -> H-infinity controller -> proven fixed-point C tables."""
