@@ -35,14 +35,22 @@ include codegen/codegen.mk
 include firmware/firmware.mk
 include hil/hil.mk
 
+# The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
+demo: $(VENV_STAMP) regen firmware design-json
+	$(PY) -m hil demo --bus auto
+
 lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check codegen hil tests
 
 test: lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
 
-bench: $(VENV_STAMP) bench-parts
-	$(PY) -m tools.merge_bench $(BUILD)/bench
+# Each part writes build/bench/<part>.json; results.json is their union, keyed by part.
+bench: $(VENV_STAMP) bench-codegen bench-firmware bench-cross bench-hil
+	$(PY) -c 'import json, pathlib; d = pathlib.Path("$(BUILD)/bench"); \
+	parts = {p.stem: json.loads(p.read_text()) for p in sorted(d.glob("*.json")) if p.name != "results.json"}; \
+	(d / "results.json").write_text(json.dumps(parts, indent=2, sort_keys=True) + "\n"); print(json.dumps(parts, indent=2))'
+	@echo "make bench: figures in build/bench/results.json"
 
 clean:
 	rm -rf build
