@@ -1,1 +1,36 @@
-# make fragment included by the top-level Makefile (owner: see docs/architecture.md)
+# make fragment included by the top-level Makefile (owner: codegen back end, docs/fixed-point.md)
+# Every target runs the whole back end (python -m codegen) on VEHICLE and the DBC.
+
+CODEGEN_DBC     := firmware/protocol/suspension.dbc
+CODEGEN_SOURCES := $(wildcard codegen/*.py) $(VEHICLE) $(CODEGEN_DBC) $(VENV_STAMP)
+CODEGEN_BUILD   := $(BUILD)/codegen
+GOLDEN_DIR      := $(CODEGEN_BUILD)/golden
+GOLDEN_NAMES    := step random_road square_fullscale random_int16 saturating
+GOLDEN_CSV      := $(GOLDEN_NAMES:%=$(GOLDEN_DIR)/%.csv)
+DESIGN_JSON     := $(CODEGEN_BUILD)/design.json
+
+.PHONY: regen regen-check test-codegen golden design-json bench-codegen
+
+# Writes firmware/generated/ (only files whose content changed are replaced) and build/codegen/.
+regen: $(VENV_STAMP)
+	$(PY) -m codegen --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
+
+# Fails (exit 1, naming the files) when firmware/generated/ differs from what regen would write.
+regen-check: $(VENV_STAMP)
+	$(PY) -m codegen --check --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) \
+		--build-dir $(CODEGEN_BUILD)
+
+design-json: $(DESIGN_JSON)
+$(DESIGN_JSON): $(CODEGEN_SOURCES)
+	$(PY) -m codegen --reports-only --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) \
+		--build-dir $(CODEGEN_BUILD)
+
+golden: $(GOLDEN_CSV)
+$(GOLDEN_CSV) &: $(CODEGEN_SOURCES)
+	$(PY) -m codegen.golden --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(GOLDEN_DIR)
+
+test-codegen: $(VENV_STAMP)
+	$(PY) -m pytest -q tests/codegen
+
+bench-codegen: $(VENV_STAMP)
+	$(PY) -m codegen.bench --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(BUILD)/bench/codegen.json

@@ -55,13 +55,28 @@ NUMERIC_FIELDS: tuple[Field, ...] = (
     Field("sensors.body_acceleration", "full_scale_m_per_s2", 0.0, 1e4),
     Field("sensors.body_acceleration", "noise_rms_m_per_s2", 0.0, 100.0, low_inclusive=True),
 )
+# [design]: settings of codegen.design (docs/design.md); all optional, the defaults are the paper's.
+DESIGN_FIELDS: tuple[Field, ...] = (
+    Field("design", "gamma_rel_tol", 0.0, 1e-2, default=1e-4),
+    Field("design", "rms_multiple", 0.0, 10.0, default=3.0),
+    Field("design", "bump_height_m", 0.0, 1.0, default=0.05),
+    Field("design", "bump_length_m", 0.0, 100.0, default=8.0),
+    Field("design", "bump_speed_m_per_s", 0.0, 100.0, default=30.0),
+    Field("design", "bump_duration_s", 0.0, 60.0, default=3.0),
+    Field("design", "bump_step_s", 0.0, 0.01, default=1e-3),
+    Field("design", "weight_min", 0.0, 1.0, default=0.01),
+    Field("design", "weight_max", 1.0, 1e6, default=100.0),
+    Field("design", "search_min_step_decades", 0.0, 1.0, default=0.125),
+    Field("design", "max_evaluations", 64.0, 10000.0, default=200.0),
+    Field("design", "search_starts", 1.0, 10.0, low_inclusive=True, default=2.0),
+)
+DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
+LIST_FIELDS = {("design", "gamma_backoffs")}
 STRING_FIELDS: dict[tuple[str, str], str | None] = {
     ("road", "design_class"): None,
     ("sensors.suspension_deflection", "dbc_signal"): "SuspDefl",
     ("sensors.body_acceleration", "dbc_signal"): "BodyAcc",
 }
-# Sections whose keys are checked elsewhere (the design settings belong to codegen.design).
-FREE_SECTIONS = ("design",)
 
 
 @dataclass(frozen=True)
@@ -98,7 +113,7 @@ class Vehicle:
     sample_rate_hz: float
     deflection_sensor: Sensor
     acceleration_sensor: Sensor
-    design: dict[str, Any] = field(default_factory=dict)
+    design: dict[str, Any] = field(default_factory=dict)  # validated [design], defaults filled
 
     @property
     def dt(self) -> float:
@@ -162,18 +177,16 @@ def _string(path: Path, doc: dict[str, Any], section: str, key: str, default: st
 def _check_unknown_keys(path: Path, doc: dict[str, Any]) -> None:
     """Reject keys the schema does not know, so a typo never silently falls back to a default."""
     known: dict[str, set[str]] = {}
-    for spec in NUMERIC_FIELDS:
+    for spec in NUMERIC_FIELDS + DESIGN_FIELDS:
         known.setdefault(spec.section, set()).add(spec.key)
-    for section, key in STRING_FIELDS:
+    for section, key in (*STRING_FIELDS, *LIST_FIELDS):
         known.setdefault(section, set()).add(key)
 
     def walk(node: dict[str, Any], prefix: str) -> None:
         for key, value in node.items():
             name = f"{prefix}.{key}" if prefix else key
-            if name in FREE_SECTIONS:
-                if not isinstance(value, dict):
-                    raise _fail(path, f"[{name}]", "must be a table", value)
-                continue
+            if name in known and not isinstance(value, dict):
+                raise _fail(path, f"[{name}]", "must be a table", value)
             if isinstance(value, dict):
                 if name not in known and not any(k.startswith(name + ".") for k in known):
                     raise _fail(path, f"[{name}]", "is not a known section", key)
@@ -183,6 +196,39 @@ def _check_unknown_keys(path: Path, doc: dict[str, Any]) -> None:
                 raise _fail(path, where, "is not a known field", value)
 
     walk(doc, "")
+
+
+def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
+    """Validated [design] settings with defaults filled in (keys as in the file)."""
+    out: dict[str, Any] = {f.key: _number(path, doc, f) for f in DESIGN_FIELDS}
+    for key in ("max_evaluations", "search_starts"):
+        if not out[key].is_integer():
+            raise _fail(path, f"[design] {key}", "must be an integer", out[key])
+        out[key] = int(out[key])
+    crossing = out["bump_length_m"] / out["bump_speed_m_per_s"]
+    if out["bump_duration_s"] <= crossing:
+        raise _fail(path, "[design] bump_duration_s",
+                    f"must exceed the bump crossing time bump_length_m / bump_speed_m_per_s "
+                    f"= {crossing:g} s", out["bump_duration_s"])
+    if out["bump_step_s"] > crossing / 50:
+        raise _fail(path, "[design] bump_step_s",
+                    f"must resolve the bump: <= crossing time / 50 = {crossing / 50:g} s",
+                    out["bump_step_s"])
+    table = _lookup(doc, "design") or {}
+    backoffs = table.get("gamma_backoffs", list(DEFAULT_BACKOFFS))
+    where = "[design] gamma_backoffs"
+    if not isinstance(backoffs, list) or not backoffs:
+        raise _fail(path, where, "must be a non-empty list of numbers", backoffs)
+    for item in backoffs:
+        if isinstance(item, bool) or not isinstance(item, int | float):
+            raise _fail(path, where, "every entry must be a number", item)
+        if not (math.isfinite(item) and 0 < item <= 10):
+            raise _fail(path, where, "every entry must be > 0 and <= 10 (fraction above "
+                        "gamma_opt)", item)
+    if any(prev >= nxt for prev, nxt in zip(backoffs, backoffs[1:])):
+        raise _fail(path, where, "must be strictly increasing", backoffs)
+    out["gamma_backoffs"] = [float(b) for b in backoffs]
+    return out
 
 
 def parse_vehicle(text: str, path: Path) -> Vehicle:
@@ -240,7 +286,7 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
         acceleration_sensor=Sensor(txt[("sensors.body_acceleration", "dbc_signal")],
                                    num[("sensors.body_acceleration", "full_scale_m_per_s2")],
                                    num[("sensors.body_acceleration", "noise_rms_m_per_s2")]),
-        design=dict(doc.get("design", {})),
+        design=_design(path, doc),
     )
 
 

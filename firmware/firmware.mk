@@ -1,1 +1,91 @@
-# make fragment included by the top-level Makefile (owner: see docs/architecture.md)
+# Firmware: portable core (firmware/core), Linux SocketCAN port, host C tests and the host
+# instruction-count bench. Included by the top-level Makefile (PY, BUILD, VENV_STAMP come from it).
+# Cortex-M4 targets live in firmware/ports/cortex-m4/cortex-m4.mk (included at the end).
+
+FW_GEN_DIR   ?= firmware/generated
+FW_CC        ?= gcc
+FW_WARN      := -std=c99 -Wall -Wextra -Wconversion -Werror
+FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+# extra flags for the generated cantools codec only (empty: it passes FW_WARN as generated)
+FW_CODEC_FLAGS ?=
+# |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
+# tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
+FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
+FW_FLOAT_BOUND_N ?= $$($(PY) tests/firmware/float_bound.py $(FW_SUMMARY_JSON))
+FW_GOLDEN_CSVS = $(BUILD)/codegen/golden/*.csv
+
+FW_CORE_SRC  := $(addprefix firmware/core/,fixedpoint.c controller.c e2e.c supervisor.c ecu.c)
+FW_CORE_HDR  := $(wildcard firmware/core/*.h)
+FW_GEN_SRC    = $(FW_GEN_DIR)/controller_tables.c
+FW_CODEC_SRC  = $(FW_GEN_DIR)/suspension.c
+FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h
+FW_INC        = -Ifirmware/core -I$(FW_GEN_DIR)
+FW_LINUX_SRC := $(wildcard firmware/ports/linux/*.c)
+FW_LINUX_HDR := $(wildcard firmware/ports/linux/*.h)
+FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c mock_hal.c frames.c \
+                  test_fixedpoint.c test_controller.c test_e2e.c test_codec.c test_supervisor.c \
+                  test_ecu.c)
+FW_TEST_HDR  := $(wildcard tests/firmware/*.h)
+FW_OUT       := $(BUILD)/firmware
+
+.PHONY: firmware test-firmware bench-firmware test-firmware-vcan
+
+firmware: $(FW_OUT)/suspension-ecu
+
+# $(1): output, $(2): flags, $(3): sources. The codec is compiled on its own so that only it gets
+# FW_CODEC_FLAGS.
+define fw_link
+	@mkdir -p $(dir $(1))
+	$(FW_CC) $(FW_WARN) $(2) $(FW_CODEC_FLAGS) $(FW_INC) -c $(FW_CODEC_SRC) -o $(1).codec.o
+	$(FW_CC) $(FW_WARN) $(2) $(FW_INC) -Itests/firmware -Ifirmware/ports/linux $(3) $(1).codec.o -o $(1) -lm
+	@rm -f $(1).codec.o
+endef
+
+$(FW_OUT)/suspension-ecu: $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_LINUX_SRC) $(FW_LINUX_HDR) \
+                          $(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR)
+	$(call fw_link,$@,-O2,$(FW_CORE_SRC) $(FW_LINUX_SRC) $(FW_GEN_SRC))
+
+FW_TEST_DEPS = $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_TEST_SRC) $(FW_TEST_HDR) $(FW_GEN_SRC) \
+               $(FW_CODEC_SRC) $(FW_GEN_HDR)
+
+$(FW_OUT)/tests/fw-tests: $(FW_TEST_DEPS)
+	$(call fw_link,$@,-O2,$(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC))
+
+$(FW_OUT)/tests/fw-tests-san: $(FW_TEST_DEPS)
+	$(call fw_link,$@,$(FW_SAN),$(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC))
+
+# Unit tests and golden vectors, plain (-O2) and under ASan+UBSan; then the executable's
+# command-line and interface error paths (pytest).
+test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-tests-san \
+               $(FW_OUT)/suspension-ecu $(VENV_STAMP)
+	bound=$(FW_FLOAT_BOUND_N) && \
+	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
+	    $(FW_GOLDEN_CSVS) && \
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS)
+	FW_ECU=$(FW_OUT)/suspension-ecu $(PY) -m pytest -q tests/firmware
+
+$(FW_OUT)/bench/fw-bench: tests/firmware/bench_main.c tests/firmware/mock_hal.c \
+                          tests/firmware/frames.c $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_GEN_SRC) \
+                          $(FW_CODEC_SRC) $(FW_GEN_HDR)
+	$(call fw_link,$@,-O2 -g,tests/firmware/bench_main.c tests/firmware/mock_hal.c tests/firmware/frames.c $(FW_CORE_SRC) $(FW_GEN_SRC))
+
+# Instructions per control step on the host (callgrind), merged with the golden-run errors.
+bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests golden design-json $(VENV_STAMP)
+	@mkdir -p $(BUILD)/bench
+	bound=$(FW_FLOAT_BOUND_N) && \
+	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
+	    $(FW_GOLDEN_CSVS) > $(FW_OUT)/bench/tests.log
+	valgrind --tool=callgrind --callgrind-out-file=$(FW_OUT)/bench/callgrind.out \
+	    $(FW_OUT)/bench/fw-bench $(FW_OUT)/bench/meta.json 2> $(FW_OUT)/bench/valgrind.log
+	$(PY) tests/firmware/callgrind_report.py --callgrind $(FW_OUT)/bench/callgrind.out \
+	    --meta $(FW_OUT)/bench/meta.json --golden $(FW_OUT)/golden.json \
+	    --out $(BUILD)/bench/firmware.json
+
+# The executable over a real bus with can-utils (host vcan, else a VM; ~1 min under TCG).
+test-firmware-vcan: $(FW_OUT)/suspension-ecu $(VENV_STAMP)
+	$(PY) -m hil.vm -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
+
+bench-parts: bench-firmware
+
+-include firmware/ports/cortex-m4/cortex-m4.mk

@@ -1,1 +1,32 @@
-# make fragment included by the top-level Makefile (owner: see docs/architecture.md)
+# make fragment included by the top-level Makefile (owner: bench bus and VM, docs/bench.md)
+# The bus runs on the host's vcan when there is (or can be made) one, else inside one virtme-ng VM
+# (python -m hil.vm); either way results land in build/ on the host.
+
+SCENARIO   ?=
+CONTROLLER ?= firmware
+HIL_BUS    ?= auto
+# A VEHICLE given on the command line or in the environment means: regenerate for it first.
+HIL_VEHICLE_GIVEN := $(filter command line environment,$(origin VEHICLE))
+
+.PHONY: hil test-hil bench-hil bench-parts
+
+# make hil SCENARIO=name [VEHICLE=file] [CONTROLLER=firmware|float|c2|lqg|passive|fixed]
+hil: $(VENV_STAMP)
+	@test -n "$(SCENARIO)" || { echo "make hil: SCENARIO=name is required;" \
+		"names: $$($(PY) -m hil list | tr '\n' ' ')" >&2; exit 2; }
+ifneq ($(HIL_VEHICLE_GIVEN),)
+	$(MAKE) --no-print-directory regen VEHICLE=$(VEHICLE)
+endif
+	$(MAKE) --no-print-directory design-json $(if $(filter firmware,$(CONTROLLER)),firmware) \
+		VEHICLE=$(VEHICLE)
+	$(PY) -m hil run --scenario $(SCENARIO) --controller $(CONTROLLER) --vehicle $(VEHICLE) \
+		--bus $(HIL_BUS)
+
+# Host-side bench tests here, then every @pytest.mark.bus test in ONE bus session (VM here).
+test-hil: $(VENV_STAMP) firmware design-json
+	$(PY) -m pytest -q -m "not bus" tests/hil
+	$(PY) -m hil.vm -- $(PY) -m pytest -q -m bus tests/hil
+
+bench-parts: bench-hil
+bench-hil: $(VENV_STAMP) firmware
+	$(PY) -m hil.vm -- $(PY) -m hil.bus_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json

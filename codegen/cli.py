@@ -1,0 +1,89 @@
+"""``python -m codegen``: vehicle file + DBC → firmware/generated/ and build/codegen/ reports.
+
+Exit codes: 0 done (or up to date with --check), 1 stale (--check; the differing files are named),
+2 bad input (the message names the field, frame or file), 3 the design or its proof failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from codegen import emit
+from codegen.pipeline import CONTROLLERS, InputError, run
+from codegen.quantize import QuantizationError
+from codegen.summary import design_json, summary, table
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m codegen",
+        description="Design the H-infinity suspension controllers, discretise, quantise with an "
+                    "overflow proof and emit the firmware's C tables and CAN codecs.",
+        epilog="exit codes: 0 ok, 1 stale output (--check), 2 bad input, 3 design/proof failed")
+    p.add_argument("--vehicle", type=Path, default=REPO / "codegen" / "vehicles" / "paper.toml",
+                   help="vehicle file (TOML; default codegen/vehicles/paper.toml)")
+    p.add_argument("--dbc", type=Path, default=REPO / "firmware" / "protocol" / "suspension.dbc",
+                   help="CAN database the codecs and raw scales come from "
+                        "(default firmware/protocol/suspension.dbc)")
+    p.add_argument("--out", type=Path, default=REPO / "firmware" / "generated",
+                   help="directory for the generated C (default firmware/generated)")
+    p.add_argument("--build-dir", type=Path, default=REPO / "build" / "codegen",
+                   help="directory for design.json and summary.json (default build/codegen); "
+                        "written also with --check")
+    p.add_argument("--controller", choices=CONTROLLERS, default="c1",
+                   help="controller the firmware runs in fixed point (default c1)")
+    p.add_argument("--check", action="store_true",
+                   help="compare the generated C with --out without writing it; exit 1 if stale")
+    p.add_argument("--reports-only", action="store_true",
+                   help="write only design.json and summary.json (the bench's inputs); neither "
+                        "write nor compare --out")
+    p.add_argument("--quiet", action="store_true", help="print only errors and stale files")
+    return p
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=False) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    say = None if args.quiet else print
+    try:
+        result = run(args.vehicle, args.dbc, args.controller, progress=say)
+        files = emit.render(result)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (QuantizationError, ValueError, ArithmeticError) as exc:
+        print(f"error: design failed: {exc}", file=sys.stderr)
+        return 3
+    doc = summary(result)
+    _write_json(args.build_dir / "design.json", design_json(result))
+    _write_json(args.build_dir / "summary.json", doc)
+    if say:
+        print(table(doc))
+    if args.reports_only:
+        return 0
+    if args.check:
+        report = emit.stale(args.out, files)
+        for line in report:
+            print(f"stale: {line}", file=sys.stderr)
+        if report:
+            print("run `make regen` to update", file=sys.stderr)
+            return 1
+        if say:
+            print(f"{args.out}: up to date")
+        return 0
+    changed = emit.write(args.out, files)
+    if say:
+        print(f"{args.out}: {len(files)} files, " +
+              (f"{len(changed)} changed" if changed else "unchanged"))
+    return 0

@@ -1,0 +1,247 @@
+"""Entry point of the design part: vehicle file → C1 (H∞), C2 (frequency-weighted H∞), LQG.
+
+``design_all(vehicle)`` builds the quarter-car plant at the design road class and speed, chooses
+for each design the z2 weights (and for C1/C2 the γ back-off) that minimise the random-road RMS body
+acceleration while every limit of the design scenarios holds (``codegen.weight_search``), and
+reports the linear closed-loop figures of passive, C1, C2 and LQG. See docs/design.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from codegen.analysis import (
+    Scenarios,
+    assess,
+    comfort_rms,
+    passive_controller,
+    spectral_abscissa,
+)
+from codegen.c2 import WK_PARAMETERS, comfort_weight
+from codegen.hinf import (
+    GeneralisedPlant,
+    SynthesisError,
+    central_controller,
+    gamma_optimal,
+    slicot_gamma_opt,
+)
+from codegen.model import Plant, quarter_car
+from codegen.observer import ObserverController
+from codegen.vehicle import Vehicle
+from codegen.weight_search import SearchResult, SearchSettings, search
+from codegen.weights import StateSpaceFilter, weighted_plant
+
+__all__ = ["DesignResult", "ObserverController", "design_all"]
+
+# The gain printed in Sect. 4.1 of the paper, K = 1e4 [1.6783 0.0823 0.0015 0.0981 0.0160].
+PAPER_GAIN = 1e4 * np.array([[1.6783, 0.0823, 0.0015, 0.0981, 0.0160]])
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """Everything the rest of the tool chain needs from the design (see ``summary``)."""
+
+    vehicle: Vehicle
+    plant: Plant                                   # design plant (design class & speed)
+    controllers: dict[str, ObserverController]     # keys "c1", "c2", "lqg"
+    gamma_opt: float
+    gamma_used: float
+    slycot_gamma_opt: float | None
+    weights: dict[str, float]                      # chosen C1 z2 weights and back-off
+    search_table: list[dict]                       # every candidate tried and why kept/rejected
+    linear_metrics: dict[str, dict]                # "passive", "c1", "c2", "lqg": rms & bump peaks
+    searches: dict[str, dict]                      # per design: chosen weights, γ, active limit
+    checks: dict[str, object]                      # cross-checks (SLICOT, closed-loop norm, paper K)
+
+    def summary(self) -> dict:
+        """JSON-able summary for build/codegen/summary.json."""
+        return {
+            "design_road": {"class": self.plant.road_class, "speed_m_per_s": self.plant.speed},
+            "gamma_opt": self.gamma_opt,
+            "gamma_used": self.gamma_used,
+            "slycot_gamma_opt": self.slycot_gamma_opt,
+            "weights": self.weights,
+            "designs": self.searches,
+            "linear_metrics": self.linear_metrics,
+            "rms_body_acc_m_s2": {k: v["rms"]["body_acc_m_s2"]
+                                  for k, v in self.linear_metrics.items()},
+            "checks": self.checks,
+            "controllers": {k: c.to_json() for k, c in self.controllers.items()},
+            "search_table": self.search_table,
+        }
+
+
+def _scenarios(vehicle: Vehicle) -> Scenarios:
+    d = vehicle.design
+    return Scenarios(rms_multiple=d["rms_multiple"], bump_height=d["bump_height_m"],
+                     bump_length=d["bump_length_m"], bump_speed=d["bump_speed_m_per_s"],
+                     bump_duration=d["bump_duration_s"], bump_step=d["bump_step_s"])
+
+
+def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceFilter | None,
+                      name: str, description: str):
+    """synthesise(weights, backoff) for the central H∞ controller at γ = (1 + backoff) γ_opt
+    (backoff None: γ = ∞, the H2/LQG controller). γ_opt is cached per weight set."""
+    gammas: dict[tuple, float] = {}
+
+    def synthesise(weights: dict[str, float], backoff: float | None):
+        gp = weighted_plant(plant, weights, body_acc_filter)
+        if backoff is None:
+            ctrl, _ = central_controller(gp, math.inf, name, description)
+            return ctrl, {}
+        key = tuple(sorted(weights.items()))
+        if key not in gammas:
+            # the last γ_opt found is a close guess: the search moves in small steps
+            guess = next(reversed(gammas.values())) if gammas else None
+            gammas[key] = gamma_optimal(gp, rel_tol, guess)[1]
+        gamma = (1.0 + backoff) * gammas[key]
+        ctrl, _ = central_controller(gp, gamma, name, description)
+        return ctrl, {"gamma_opt": gammas[key], "gamma": gamma}
+
+    return synthesise
+
+
+def _weighted_norm(gp: GeneralisedPlant, ctrl: ObserverController) -> float:
+    """H∞ norm of the weighted closed loop w → z (SLICOT AB13DD via python-control)."""
+    A = np.block([[gp.A, gp.B2 @ ctrl.C], [ctrl.By @ gp.C2, ctrl.A + ctrl.Bu @ ctrl.C]])
+    B = np.vstack([gp.B1, ctrl.By @ gp.D21])
+    C = np.hstack([gp.C1, gp.D12 @ ctrl.C])
+    if spectral_abscissa(A) >= 0:
+        raise SynthesisError(f"{ctrl.name}: weighted closed loop is unstable")
+    return float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), "inf"))
+
+
+def _slicot_check(gp: GeneralisedPlant) -> dict:
+    """SLICOT's γ_opt and the closed-loop norm its own controller reaches."""
+    gamma, Ak, Bk, Ck = slicot_gamma_opt(gp)
+    A = np.block([[gp.A, gp.B2 @ Ck], [Bk @ gp.C2, Ak]])
+    B = np.vstack([gp.B1, Bk @ gp.D21])
+    C = np.hstack([gp.C1, gp.D12 @ Ck])
+    stable = spectral_abscissa(A) < 0
+    norm = (float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), "inf"))
+            if stable else math.inf)
+    return {"slycot_gamma_opt": gamma, "slycot_closed_loop_norm": norm}
+
+
+def paper_gain_check(plant: Plant) -> dict:
+    """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?"""
+    out = {}
+    for sign, label in ((-1.0, "u=-Kx"), (1.0, "u=+Kx")):
+        abscissa = spectral_abscissa(plant.A + sign * plant.Bu @ PAPER_GAIN)
+        out[label] = {"max_real_pole": abscissa, "stable": abscissa < 0}
+    return out
+
+
+def _fastest_pole_hz(ctrl: ObserverController) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(ctrl.A)))) / (2 * math.pi) if ctrl.nx else 0.0
+
+
+def _search_json(result: SearchResult) -> dict:
+    best = result.best
+    return {"weights": best.weights, "backoff": best.backoff, **best.info,
+            "active_constraint": result.active_constraint, "active_ratio": result.active_ratio,
+            "candidates": len(result.table)}
+
+
+def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> DesignResult:
+    """Design C1, C2 and LQG for a vehicle and report their linear closed-loop figures.
+
+    Raises
+    ------
+    SynthesisError
+        A design has no weight choice meeting every limit, or a cross-check fails.
+    """
+    d = vehicle.design
+    plant = quarter_car(vehicle, vehicle.design_class, vehicle.design_speed)
+    scenarios = _scenarios(vehicle)
+    settings = SearchSettings(weight_min=d["weight_min"], weight_max=d["weight_max"],
+                              min_step_decades=d["search_min_step_decades"],
+                              max_evaluations=d["max_evaluations"], starts=d["search_starts"])
+    backoffs = tuple(d["gamma_backoffs"])
+    rel_tol = d["gamma_rel_tol"]
+    wk = comfort_weight()
+
+    def assess_on_plant(ctrl: ObserverController, with_bump: bool):
+        return assess(plant, ctrl, vehicle, scenarios, with_bump)
+
+    specs = {
+        "c1": (backoffs, None, "H-infinity output feedback on [zs-zu, body acc], central "
+                               "controller (DGKF), z2 weights chosen for the limits"),
+        "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
+                             "z2 weights chosen for the limits"),
+        "lqg": (None, None, "H2/LQG output feedback on the same sensors and noise, "
+                            "z2 weights chosen for the limits"),
+    }
+    results: dict[str, SearchResult] = {}
+    for name, (levels, filt, description) in specs.items():
+        progress(f"design {name}: searching z2 weights"
+                 + (" and gamma back-off" if levels else ""))
+        synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
+        results[name] = search(name, synth, assess_on_plant, levels, settings, progress)
+
+    controllers = {name: r.best.controller for name, r in results.items()}
+    c1 = results["c1"].best
+    gp_c1 = weighted_plant(plant, c1.weights)
+    checks: dict[str, object] = {
+        "c1_weighted_closed_loop_norm": _weighted_norm(gp_c1, c1.controller),
+        "paper_gain": paper_gain_check(plant),
+        "controller_fastest_pole_hz": {k: _fastest_pole_hz(c) for k, c in controllers.items()},
+        "controller_spectral_abscissa": {k: c.spectral_abscissa()
+                                         for k, c in controllers.items()},
+        "c2_weight": {"name": wk.name, **WK_PARAMETERS},
+    }
+    if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):
+        raise SynthesisError(f"c1: closed-loop norm {checks['c1_weighted_closed_loop_norm']:.6g} "
+                             f"exceeds gamma {c1.info['gamma']:.6g}")
+    try:
+        checks |= _slicot_check(gp_c1)
+    except (ImportError, ValueError, ArithmeticError) as exc:
+        checks["slycot_error"] = str(exc)
+    all_ctrls = {"passive": passive_controller(), **controllers}
+    metrics = {}
+    for name, ctrl in all_ctrls.items():
+        a = assess(plant, ctrl, vehicle, scenarios, True)
+        comfort = comfort_rms(plant, ctrl, wk)
+        metrics[name] = a.to_json() | {"rms_wk_body_acc_m_s2": comfort,
+                                       "worst_constraint": a.worst[0],
+                                       "worst_ratio": a.worst[1]}
+    weights = dict(c1.weights) | {"backoff": c1.backoff}
+    table = [c.row() | {"design": name} for name, r in results.items() for c in r.table]
+    result = DesignResult(
+        vehicle=vehicle, plant=plant, controllers=controllers,
+        gamma_opt=c1.info["gamma_opt"], gamma_used=c1.info["gamma"],
+        slycot_gamma_opt=checks.get("slycot_gamma_opt"), weights=weights, search_table=table,
+        linear_metrics=metrics, searches={k: _search_json(r) for k, r in results.items()},
+        checks=checks)
+    progress(format_table(result))
+    return result
+
+
+def format_table(result: DesignResult) -> str:
+    """The closing table: what was chosen and why, and the linear figures."""
+    lines = [f"gamma_opt (ours) = {result.gamma_opt:.6g}, SLICOT SB10AD = "
+             f"{result.slycot_gamma_opt if result.slycot_gamma_opt is not None else 'n/a'}, "
+             f"gamma used = {result.gamma_used:.6g}"]
+    lines.append(f"{'design':8s} {'w_stroke':>9s} {'w_tire':>9s} {'w_force':>9s} {'backoff':>8s}"
+                 f"  active constraint")
+    for name, s in result.searches.items():
+        w = s["weights"]
+        bo = f"{s['backoff']:.3f}" if s["backoff"] is not None else "-"
+        lines.append(f"{name:8s} {w['stroke']:9.4g} {w['tire_load']:9.4g} {w['force']:9.4g} "
+                     f"{bo:>8s}  {s['active_constraint']} at {s['active_ratio']:.3f} x limit")
+    lines.append(f"{'':8s} {'RMS acc':>9s} {'RMS Wk':>9s} {'3RMS str':>9s} {'3RMS load':>9s} "
+                 f"{'3RMS F':>9s} {'bump str':>9s} {'bump load':>9s} {'bump F':>9s}"
+                 "  (ratios to limits)")
+    for name, m in result.linear_metrics.items():
+        r = m["limit_ratios"]
+        lines.append(
+            f"{name:8s} {m['rms']['body_acc_m_s2']:9.4f} {m['rms_wk_body_acc_m_s2']:9.4f} "
+            + " ".join(f"{r[k]:9.3f}" for k in ("rms:stroke_m", "rms:tire_load_N", "rms:force_N",
+                                                  "bump:stroke_m", "bump:tire_load_N",
+                                                  "bump:force_N")))
+    return "\n".join(lines)

@@ -1,0 +1,286 @@
+"""Discretisation at the firmware rate with the timing of docs/architecture.md, and loop checks.
+
+Timing. The plant is discretised exactly (ZOH): u_k is held on [t_k, t_{k+1}). The accelerometer
+sample at t_k still contains the force held before it, ``acc_k = C1 x(t_k) + u_{k−1}/ms``. The
+one-sample computation delay is not in the model (the ECU answers within 1 % of T).
+
+Controller. A continuous observer-based controller (codegen.observer.ObserverController)::
+
+    ẋc = Ac xc + By y' + Bu u,   u_cmd = Cc xc + Dy y',   y' = y − Dyu u
+
+is discretised input by input, each with the hold that its signal really has:
+
+* u, the applied force, IS piecewise constant: exact ZOH, Γu = ∫₀ᵀ e^{Ac τ} dτ Bu. u_k then enters
+  only the state update, never the output, so there is no algebraic loop through the clamp
+  (Tustin would put u_k into its own feed-through).
+* y' = Cy x(t) is a continuous signal known at the samples: triangle hold (first-order hold,
+  exact for piecewise-linear y'). A plain ZOH of y' acts as a half-sample delay, which moved the
+  slow observer poles of the high-gain C1 enough to raise its loop H∞ norm by 38 %; the
+  triangle hold keeps it within 1 % of the continuous design. With Γ1 = ∫₀ᵀ e^{Ac η} dη By,
+  Γ2 = (1/T) ∫₀ᵀ e^{Ac η} (T − η) dη By and the state ξ = xc − Γ2 y' (Franklin & Powell's
+  causal form): ξ⁺ = Φ ξ + (Φ Γ2 + Γ1 − Γ2) y' + Γu u, u_cmd = Cc ξ + (Dy + Cc Γ2) y'.
+
+y'_k is formed from the raw sensor sample with the force that is actually in it, u_{k−1}, kept as
+one extra state ``p``. With B̄ = Φ Γ2 + Γ1 − Γ2 and D̄ = Dy + Cc Γ2::
+
+    u_unsat_k = [Cc, −D̄ Dyu] [ξ; p] + D̄ y_k
+    [ξ; p]⁺   = [[Φ, −B̄ Dyu], [0, 0]] [ξ; p] + [B̄; 0] y_k + [Γu; 1] u_k
+
+which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+STABILITY_MARGIN_MIN = 1e-6  # a discrete loop with spectral radius above 1 − this is refused
+
+
+class DiscretizationError(ValueError):
+    """A model or controller that cannot be discretised or whose loop is not stable."""
+
+
+def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH: Φ = e^{A T}, Γ = ∫₀ᵀ e^{A τ} dτ B (Van Loan's block exponential)."""
+    a = np.atleast_2d(np.asarray(a, float))
+    phi, _, _, gam = hold_equivalent(a, np.zeros((a.shape[0], 0)), b, dt)
+    return phi, gam
+
+
+@dataclass(frozen=True)
+class DiscreteController:
+    """Firmware form: u_unsat = C x + D y, u = clamp(u_unsat), x⁺ = A x + B y + E u (SI)."""
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    dt: float
+    description: str = ""
+
+    @property
+    def nx(self) -> int:
+        return self.A.shape[0]
+
+    def run(self, y: np.ndarray, force_limit: float) -> np.ndarray:
+        """Float run from x_0 = 0 over sensor samples ``y`` (N x 2, SI); the applied forces (N)."""
+        y = np.asarray(y, float)
+        x = np.zeros(self.nx)
+        u_out = np.empty(len(y))
+        c, d = self.C.ravel(), self.D.ravel()
+        e = self.E.ravel()
+        for k, yk in enumerate(y):
+            u = min(max(float(c @ x + d @ yk), -force_limit), force_limit)
+            x = self.A @ x + self.B @ yk + e * u
+            u_out[k] = u
+        return u_out
+
+    def to_json(self) -> dict:
+        """The design.json entry of this controller (lists of lists, SI)."""
+        return {k: np.asarray(getattr(self, k)).tolist() for k in "ABCDE"} | {
+            "description": self.description
+        }
+
+
+def hold_equivalent(a: np.ndarray, b_tri: np.ndarray, b_zoh: np.ndarray, dt: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Φ, Γ1, Γ2 (triangle-hold inputs) and Γu (ZOH inputs) from one matrix exponential.
+
+    ``expm(M T)`` with M = [[A, B_tri, 0, B_zoh], [0, 0, I/T, 0], [0, 0, 0, 0], [0, 0, 0, 0]]
+    has Φ, Γ1, Γ2, Γu in its first block row (states x, held value, slope, held u).
+    """
+    a = np.atleast_2d(np.asarray(a, float))
+    n = a.shape[0]
+    b_tri = np.asarray(b_tri, float).reshape(n, -1)
+    b_zoh = np.asarray(b_zoh, float).reshape(n, -1)
+    nt, nz = b_tri.shape[1], b_zoh.shape[1]
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b_tri)) and np.all(np.isfinite(b_zoh))):
+        raise DiscretizationError("controller matrices: must be finite")
+    if not dt > 0:
+        raise DiscretizationError(f"dt: must be > 0, got {dt}")
+    size = n + 2 * nt + nz
+    m = np.zeros((size, size))
+    m[:n, :n], m[:n, n:n + nt], m[:n, n + 2 * nt:] = a, b_tri, b_zoh
+    m[n:n + nt, n + nt:n + 2 * nt] = np.eye(nt) / dt
+    e = scipy.linalg.expm(m * dt)
+    return (e[:n, :n], e[:n, n:n + nt], e[:n, n + nt:n + 2 * nt], e[:n, n + 2 * nt:])
+
+
+def controller_to_firmware(ctrl, dyu: np.ndarray, dt: float) -> DiscreteController:
+    """Discretise a continuous ObserverController into the firmware form (module docstring).
+
+    ``dyu`` is the plant's force feed-through into the raw measurements (2 x 1, [0, 1/ms]).
+    """
+    ac = np.atleast_2d(np.asarray(ctrl.A, float))
+    n = ac.shape[0]
+    by = np.asarray(ctrl.By, float).reshape(n, -1)
+    ny = by.shape[1]
+    bu = np.asarray(ctrl.Bu, float).reshape(n, 1)
+    cc = np.asarray(ctrl.C, float).reshape(1, n)
+    dy = np.asarray(ctrl.Dy, float).reshape(1, ny)
+    dyu = np.asarray(dyu, float).reshape(ny, 1)
+    if n and np.max(np.linalg.eigvals(ac).real) >= 0:
+        raise DiscretizationError(f"controller {ctrl.name}: A must be Hurwitz")
+    phi, gam1, gam2, gam_u = hold_equivalent(ac, by, bu, dt)
+    b_bar = phi @ gam2 + gam1 - gam2
+    d_bar = dy + cc @ gam2
+    a = np.block([[phi, -b_bar @ dyu], [np.zeros((1, n)), np.zeros((1, 1))]])
+    b = np.vstack([b_bar, np.zeros((1, ny))])
+    e = np.vstack([gam_u, np.ones((1, 1))])
+    c = np.hstack([cc, -d_bar @ dyu])
+    return DiscreteController(ctrl.name, a, b, c, d_bar, e, dt, getattr(ctrl, "description", ""))
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """ZOH plant, firmware timing: x⁺ = Φ x + Γu u + Γw w, y = Cy x + Dyu u_{k−1} + Dyw w."""
+
+    A: np.ndarray
+    Bu: np.ndarray
+    Bw: np.ndarray
+    Cy: np.ndarray
+    Dyu: np.ndarray
+    Dyw: np.ndarray
+    Cz: np.ndarray
+    Dzu: np.ndarray
+    dt: float
+
+
+def plant_zoh(plant, dt: float) -> DiscretePlant:
+    """Exact ZOH of the plant's force and (held) disturbance inputs."""
+    a = np.asarray(plant.A, float)
+    n = a.shape[0]
+    bu = np.asarray(plant.Bu, float).reshape(n, 1)
+    bw = np.asarray(plant.Bw, float).reshape(n, -1)
+    phi, gam = zoh(a, np.hstack([bu, bw]), dt)
+    ny = np.asarray(plant.Cy).shape[0]
+    return DiscretePlant(phi, gam[:, :1], gam[:, 1:], np.asarray(plant.Cy, float),
+                         np.asarray(plant.Dyu, float).reshape(ny, 1),
+                         np.asarray(plant.Dyw, float).reshape(ny, -1),
+                         np.asarray(plant.Cz, float), np.asarray(plant.Dzu, float).reshape(-1, 1),
+                         dt)
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """x⁺ = A x + B w (or ẋ), z = C x + D w; ``dt`` None for continuous time."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float | None
+
+
+def discrete_closed_loop(dp: DiscretePlant, dc: DiscreteController) -> StateSpace:
+    """Unclamped sampled loop w → z, states [x, p = u_{k−1}, xc].
+
+    u_k = Cc xc + Dc (Cy x + Dyu p + Dyw w);  x⁺ = Φ x + Γu u + Γw w;  p⁺ = u;
+    xc⁺ = Ac xc + Bc y + Ec u;  z = Cz x + Dzu u.
+    """
+    n, nc = dp.A.shape[0], dc.nx
+    ny, nw = dp.Dyw.shape
+    # y = Ly s + Dyw w, u = Lu s + Ku w with s = [x, p, xc]
+    ly = np.hstack([dp.Cy, dp.Dyu, np.zeros((ny, nc))])
+    lu = np.hstack([dc.D @ dp.Cy, dc.D @ dp.Dyu, dc.C])
+    ku = dc.D @ dp.Dyw
+    a = np.vstack([
+        np.hstack([dp.A, np.zeros((n, 1)), np.zeros((n, nc))]) + dp.Bu @ lu,
+        lu,
+        np.hstack([np.zeros((nc, n + 1)), dc.A]) + dc.B @ ly + dc.E @ lu,
+    ])
+    b = np.vstack([dp.Bw + dp.Bu @ ku, ku, dc.B @ dp.Dyw + dc.E @ ku])
+    c = np.hstack([dp.Cz, np.zeros((dp.Cz.shape[0], 1 + nc))]) + dp.Dzu @ lu
+    d = dp.Dzu @ ku
+    return StateSpace(a, b, c, d, dp.dt)
+
+
+def continuous_closed_loop(plant, ctrl) -> StateSpace:
+    """The continuous design's loop w → z: u = Cc xc + Dy y', y' = Cy x + Dyw w."""
+    a = np.asarray(plant.A, float)
+    n = a.shape[0]
+    bu = np.asarray(plant.Bu, float).reshape(n, 1)
+    bw = np.asarray(plant.Bw, float).reshape(n, -1)
+    cy, dyw = np.asarray(plant.Cy, float), np.asarray(plant.Dyw, float).reshape(2, -1)
+    cz, dzu = np.asarray(plant.Cz, float), np.asarray(plant.Dzu, float).reshape(-1, 1)
+    ac = np.atleast_2d(np.asarray(ctrl.A, float))
+    nc = ac.shape[0]
+    by, bcu = np.asarray(ctrl.By, float).reshape(nc, -1), np.asarray(ctrl.Bu, float).reshape(nc, 1)
+    cc, dy = np.asarray(ctrl.C, float).reshape(1, nc), np.asarray(ctrl.Dy, float).reshape(1, -1)
+    lu = np.hstack([dy @ cy, cc])
+    ku = dy @ dyw
+    acl = np.vstack([np.hstack([a, np.zeros((n, nc))]) + bu @ lu,
+                     np.hstack([by @ cy, ac]) + bcu @ lu])
+    bcl = np.vstack([bw + bu @ ku, by @ dyw + bcu @ ku])
+    ccl = np.hstack([cz, np.zeros((cz.shape[0], nc))]) + dzu @ lu
+    return StateSpace(acl, bcl, ccl, dzu @ ku, None)
+
+
+def spectral_radius(ss: StateSpace) -> float:
+    """max |λ(A)| (discrete) or max Re λ(A) (continuous)."""
+    lam = np.linalg.eigvals(ss.A)
+    return float(np.max(np.abs(lam)) if ss.dt else np.max(lam.real))
+
+
+def hinf_norm(ss: StateSpace) -> tuple[float, float]:
+    """‖G‖∞ and its peak frequency (rad/s) by SLICOT AB13DD, cross-checked on a grid.
+
+    The residual check evaluates σ̄(G(jω)) (or σ̄(G(e^{jωT}))) at the reported peak, which must
+    equal the norm, and on a log grid, which must not exceed it.
+    """
+    if spectral_radius(ss) >= (1.0 if ss.dt else 0.0):
+        raise DiscretizationError("H-infinity norm: loop is not stable")
+    gpeak, fpeak = _ab13dd(ss)
+    nyquist = np.pi / ss.dt if ss.dt else 1e5
+    grid = np.concatenate([np.geomspace(1e-2, nyquist, 600), [fpeak]]) if fpeak > 0 else \
+        np.geomspace(1e-2, nyquist, 600)
+    sig = [_sigma_max(ss, w) for w in grid]
+    if max(sig) > gpeak * (1 + 1e-6):
+        raise DiscretizationError(f"H-infinity norm: grid value {max(sig):.6g} exceeds the "
+                                  f"AB13DD result {gpeak:.6g}")
+    return float(gpeak), float(fpeak)
+
+
+def _ab13dd(ss: StateSpace) -> tuple[float, float]:
+    from slycot import ab13dd
+
+    n, m = ss.B.shape
+    p = ss.C.shape[0]
+    gpeak, fpeak = ab13dd("D" if ss.dt else "C", "I", "S", "D", n, m, p, ss.A, np.eye(n),
+                          ss.B, ss.C, ss.D)
+    # AB13DD gives the discrete peak in rad/sample
+    return float(gpeak), float(fpeak / ss.dt if ss.dt else fpeak)
+
+
+def _sigma_max(ss: StateSpace, w: float) -> float:
+    s = np.exp(1j * w * ss.dt) if ss.dt else 1j * w
+    n = ss.A.shape[0]
+    g = ss.C @ np.linalg.solve(s * np.eye(n) - ss.A, ss.B) + ss.D
+    return float(np.linalg.svd(g, compute_uv=False)[0])
+
+
+def rms_per_output(ss: StateSpace) -> np.ndarray:
+    """Stationary RMS of z for unit-intensity white noise w (discrete: ZOH-held, variance 1/T).
+
+    Continuous: Ac P + P Acᵀ + B Bᵀ = 0; discrete: P = A P Aᵀ + B Bᵀ/T; rms = √diag(C P Cᵀ + D Dᵀ/T)
+    (the continuous D must be 0 for a finite RMS). Lyapunov residuals are checked.
+    """
+    a, b, c, d = ss.A, ss.B, ss.C, ss.D
+    if ss.dt:
+        q = b @ b.T / ss.dt
+        p = scipy.linalg.solve_discrete_lyapunov(a, q)
+        res = a @ p @ a.T - p + q
+        var = np.diag(c @ p @ c.T + d @ d.T / ss.dt)
+    else:
+        q = b @ b.T
+        p = scipy.linalg.solve_continuous_lyapunov(a, -q)
+        res = a @ p + p @ a.T + q
+        var = np.diag(c @ p @ c.T) + np.where(np.any(d != 0, axis=1), np.inf, 0.0)
+    if np.max(np.abs(res)) > 1e-9 * max(np.max(np.abs(p)), np.max(np.abs(q))):
+        raise DiscretizationError("RMS: Lyapunov residual too large")
+    return np.sqrt(np.maximum(var, 0.0))

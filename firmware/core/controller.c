@@ -1,0 +1,111 @@
+#include "controller.h"
+
+#include <stddef.h>
+
+#include "fixedpoint.h"
+
+/* Largest |x_j| (sat32), |y_j| (int16 DBC signals) the overflow bound assumes. */
+#define STATE_BOUND (UINT64_C(1) << 31)
+#define INPUT_BOUND (UINT64_C(1) << 15)
+#define SUM_LIMIT (UINT64_C(1) << 63)
+
+/* |c| as uint64 (well defined for INT32_MIN too). */
+static uint64_t magnitude(int32_t c)
+{
+    return (c < 0) ? (uint64_t)(-(int64_t)c) : (uint64_t)c;
+}
+
+/* Adds |c| * bound to *sum; false once the l1 bound of an int64 sum reaches 2^63. Each product is
+ * below 2^32 * 2^31, so only the running sum needs the check. */
+static bool add_bound(uint64_t *sum, int32_t c, uint64_t bound)
+{
+    *sum += magnitude(c) * bound;
+    return *sum < SUM_LIMIT;
+}
+
+/* The l1 bound of sum_j coef[j] * w[j] over w = [x (nx), y (ny), u (with_u)] stays below 2^63,
+ * so no int64 accumulation in ctrl_step can overflow. */
+static bool row_fits(const int32_t *coef, unsigned nx, unsigned ny, bool with_u, int32_t force_limit)
+{
+    uint64_t sum = 0;
+    bool fits = true;
+    for (unsigned j = 0; j < nx; ++j) {
+        fits = fits && add_bound(&sum, coef[j], STATE_BOUND);
+    }
+    for (unsigned j = 0; j < ny; ++j) {
+        fits = fits && add_bound(&sum, coef[nx + j], INPUT_BOUND);
+    }
+    if (with_u) {
+        fits = fits && add_bound(&sum, coef[nx + ny], (uint64_t)force_limit);
+    }
+    return fits;
+}
+
+bool ctrl_tables_valid(const ctrl_tables_t *t)
+{
+    if (t == NULL || t->nx > CTRL_MAX_STATES || t->ny == 0u || t->ny > CTRL_MAX_INPUTS ||
+        t->out_coef == NULL || t->out_shift > FIXED_MAX_SHIFT || t->force_limit_raw < 0 ||
+        t->force_limit_raw > INT16_MAX) {
+        return false;
+    }
+    if (t->nx > 0u && (t->state_coef == NULL || t->state_shift == NULL)) {
+        return false;
+    }
+    if (!row_fits(t->out_coef, t->nx, t->ny, false, t->force_limit_raw)) {
+        return false;
+    }
+    const unsigned row_len = (unsigned)t->nx + t->ny + 1u;
+    for (unsigned i = 0; i < t->nx; ++i) {
+        if (t->state_shift[i] > FIXED_MAX_SHIFT ||
+            !row_fits(&t->state_coef[i * row_len], t->nx, t->ny, true, t->force_limit_raw)) {
+            return false;
+        }
+    }
+    return true;
+}
+
+void ctrl_reset(ctrl_state_t *s)
+{
+    for (unsigned i = 0; i < CTRL_MAX_STATES; ++i) {
+        s->x[i] = 0;
+    }
+}
+
+/* sum_j coef[j] * x[j] + sum_j coef[nx + j] * y[j]: int32 x int32 products into an int64
+ * accumulator; ctrl_tables_valid() has proved that it cannot overflow for |y| <= 2^15. */
+static int64_t dot_state_input(const int32_t *coef, const int32_t *x, unsigned nx, const int32_t *y,
+                               unsigned ny)
+{
+    int64_t acc = 0;
+    for (unsigned j = 0; j < nx; ++j) {
+        acc += (int64_t)coef[j] * x[j];
+    }
+    for (unsigned j = 0; j < ny; ++j) {
+        acc += (int64_t)coef[nx + j] * y[j];
+    }
+    return acc;
+}
+
+/* Q formats: x, y, u are integers in the units of the tables (y and u raw DBC counts); every
+ * coefficient carries its own scale 2^shift, removed by rshr (round to nearest, ties up). Sums are
+ * int64, results saturate at int32 (sat32) and the force at +-force_limit_raw. */
+int32_t ctrl_step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
+{
+    const unsigned nx = t->nx;
+    const unsigned ny = t->ny;
+    const unsigned row_len = nx + ny + 1u;
+
+    const int64_t out_acc = dot_state_input(t->out_coef, s->x, nx, y, ny);
+    const int32_t u = fixed_clamp(fixed_sat32(fixed_rshr(out_acc, t->out_shift)), t->force_limit_raw);
+
+    int32_t next[CTRL_MAX_STATES];
+    for (unsigned i = 0; i < nx; ++i) {
+        const int32_t *row = &t->state_coef[i * row_len];
+        const int64_t acc = dot_state_input(row, s->x, nx, y, ny) + (int64_t)row[nx + ny] * u;
+        next[i] = fixed_sat32(fixed_rshr(acc, t->state_shift[i]));
+    }
+    for (unsigned i = 0; i < nx; ++i) {
+        s->x[i] = next[i];
+    }
+    return u;
+}

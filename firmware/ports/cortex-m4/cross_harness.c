@@ -1,0 +1,525 @@
+/* Golden-sequence harness of the cross-test: one source, built for the host and for the emulated
+ * Cortex-M4 (QEMU mps2-an386), linked against the same control core.
+ *
+ * usage: cross-harness OUT.txt GOLDEN.csv...
+ *
+ * Every GOLDEN.csv (header `defl_raw,acc_raw,force_raw,force_float_N`) is fed, row by row and in
+ * lock-step, to three independent instances:
+ *   1. ctrl_step() on the raw sensor counts (the bit-exact fixed-point step alone);
+ *   2. an ECU in triggered mode: a SensorFrame built from the row goes to ecu_on_frame(), so E2E,
+ *      the codec and the supervisor run too;
+ *   3. an ECU in periodic mode: the frame is queued in the mock CAN receiver and ecu_on_tick() runs.
+ * A mock HAL advances the clock by CTRL_SAMPLE_PERIOD_US per row and records the frames each ECU
+ * sends. OUT.txt gets one line per row (the force and every frame sent, in hex) so the host and the
+ * target outputs can be compared byte for byte; the console gets one `ok`/`FAIL` line per check
+ * and a final `N passed, N failed`. Exit status: 0 all passed, 1 a check failed, 2 bad input. */
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "controller.h"
+#include "controller_tables.h"
+#include "cross_io.h"
+#include "e2e.h"
+#include "ecu.h"
+#include "hal.h"
+#include "suspension.h"
+
+enum { LINE_CAP = 128, IO_CHUNK = 4096, CAPTURE_CAP = 8, RX_QUEUE_CAP = 4 };
+
+/* Triggered mode's bus-silence watchdog; the harness never goes silent, any value >= 1 period. */
+#define SILENCE_TIMEOUT_PERIODS 3u
+
+/* ---- mock HAL ------------------------------------------------------------------------------ */
+
+typedef struct {
+    hal_can_frame_t frames[CAPTURE_CAP];
+    unsigned count;
+    unsigned overflow;
+} capture_t;
+
+static uint32_t mock_now_us;
+static capture_t *mock_capture;      /* where the ECU being stepped sends to */
+static hal_can_frame_t mock_rx[RX_QUEUE_CAP];
+static unsigned mock_rx_count;
+static unsigned mock_rx_next;
+
+uint32_t hal_time_us(void)
+{
+    return mock_now_us;
+}
+
+bool hal_can_send(const hal_can_frame_t *frame)
+{
+    if (mock_capture->count == CAPTURE_CAP) {
+        ++mock_capture->overflow;
+        return false;
+    }
+    mock_capture->frames[mock_capture->count++] = *frame;
+    return true;
+}
+
+bool hal_can_receive(hal_can_frame_t *frame)
+{
+    if (mock_rx_next == mock_rx_count) {
+        return false;
+    }
+    *frame = mock_rx[mock_rx_next++];
+    return true;
+}
+
+/* ---- text output without stdio (the target image has no libc I/O) ------------------------- */
+
+typedef struct {
+    int32_t handle;
+    size_t len;
+    bool failed;
+    char buf[IO_CHUNK];
+} writer_t;
+
+static void flush(writer_t *w)
+{
+    if (w->len > 0u && io_write(w->handle, w->buf, w->len) != 0) {
+        w->failed = true;
+    }
+    w->len = 0u;
+}
+
+static void put_char(writer_t *w, char c)
+{
+    if (w->len == sizeof w->buf) {
+        flush(w);
+    }
+    w->buf[w->len++] = c;
+}
+
+static void put_str(writer_t *w, const char *s)
+{
+    while (*s != '\0') {
+        put_char(w, *s++);
+    }
+}
+
+static void put_int(writer_t *w, int64_t value)
+{
+    char digits[20];
+    unsigned n = 0;
+    uint64_t magnitude = value < 0 ? 0u - (uint64_t)value : (uint64_t)value;
+    if (value < 0) {
+        put_char(w, '-');
+    }
+    do {
+        digits[n++] = (char)('0' + (int)(magnitude % 10u));
+        magnitude /= 10u;
+    } while (magnitude != 0u);
+    while (n > 0u) {
+        put_char(w, digits[--n]);
+    }
+}
+
+static void put_hex(writer_t *w, uint32_t value, unsigned nibbles)
+{
+    static const char hex[] = "0123456789abcdef";
+    while (nibbles > 0u) {
+        --nibbles;
+        put_char(w, hex[(value >> (4u * nibbles)) & 0xFu]);
+    }
+}
+
+/* `ID#DATA` as in can-utils' candump -L, frames separated by spaces. */
+static void put_frames(writer_t *w, const capture_t *c)
+{
+    for (unsigned i = 0; i < c->count; ++i) {
+        put_char(w, ' ');
+        put_hex(w, c->frames[i].id, 3u);
+        put_char(w, '#');
+        for (unsigned b = 0; b < c->frames[i].len && b < 8u; ++b) {
+            put_hex(w, c->frames[i].data[b], 2u);
+        }
+    }
+    if (c->overflow > 0u) {
+        put_str(w, " overflow=");
+        put_int(w, c->overflow);
+    }
+}
+
+/* The console: messages are assembled here and written a line at a time. */
+static writer_t console_line;
+
+static void console_flush(void)
+{
+    flush(&console_line);
+}
+
+/* ---- CSV input ------------------------------------------------------------------------------ */
+
+typedef struct {
+    int32_t handle;
+    size_t pos;
+    size_t len;
+    unsigned line_no;
+    char buf[IO_CHUNK];
+} reader_t;
+
+/* One line without its terminator. Returns 1 for a line, 0 at end of file, -1 on a read error
+ * or a line longer than LINE_CAP - 1 characters. */
+static int read_line(reader_t *r, char *line)
+{
+    size_t n = 0;
+    bool any = false;
+    for (;;) {
+        if (r->pos == r->len) {
+            const int32_t got = io_read(r->handle, r->buf, sizeof r->buf);
+            if (got < 0) {
+                return -1;
+            }
+            if (got == 0) {
+                break;
+            }
+            r->len = (size_t)got;
+            r->pos = 0u;
+        }
+        const char c = r->buf[r->pos++];
+        any = true;
+        if (c == '\n') {
+            break;
+        }
+        if (c == '\r') {
+            continue;
+        }
+        if (n == LINE_CAP - 1u) {
+            return -1;
+        }
+        line[n++] = c;
+    }
+    line[n] = '\0';
+    if (any) {
+        ++r->line_no;
+    }
+    return any ? 1 : 0;
+}
+
+/* Parses a decimal integer in [lo, hi] ending at ',' or at the end of the line. */
+static bool parse_field(const char **cursor, int64_t lo, int64_t hi, int64_t *out)
+{
+    const char *p = *cursor;
+    const bool negative = *p == '-';
+    int64_t value = 0;
+    if (negative || *p == '+') {
+        ++p;
+    }
+    if (*p < '0' || *p > '9') {
+        return false;
+    }
+    while (*p >= '0' && *p <= '9') {
+        value = value * 10 + (*p - '0');
+        if (value > (int64_t)1 << 40) {
+            return false;
+        }
+        ++p;
+    }
+    if (*p != ',' && *p != '\0') {
+        return false;
+    }
+    value = negative ? -value : value;
+    if (value < lo || value > hi) {
+        return false;
+    }
+    *cursor = *p == ',' ? p + 1 : p;
+    *out = value;
+    return true;
+}
+
+static bool starts_with(const char *s, const char *prefix)
+{
+    while (*prefix != '\0') {
+        if (*s++ != *prefix++) {
+            return false;
+        }
+    }
+    return true;
+}
+
+/* ---- the checks ----------------------------------------------------------------------------- */
+
+typedef struct {
+    unsigned passed;
+    unsigned failed;
+} tally_t;
+
+/* First disagreement of one check over a file (row 0 is the first data row). */
+typedef struct {
+    const char *what;
+    unsigned mismatches;
+    unsigned first_row;
+    int64_t got;
+    int64_t expected;
+} check_t;
+
+static void check_row(check_t *c, unsigned row, int64_t got, int64_t expected)
+{
+    if (got != expected) {
+        if (c->mismatches == 0u) {
+            c->first_row = row;
+            c->got = got;
+            c->expected = expected;
+        }
+        ++c->mismatches;
+    }
+}
+
+/* skip_reason: the check does not apply to this file (printed, counted neither way). */
+static void report(tally_t *t, const char *file, const check_t *c, unsigned rows,
+                   const char *skip_reason)
+{
+    if (skip_reason != 0) {
+        put_str(&console_line, "skip ");
+        put_str(&console_line, file);
+        put_str(&console_line, ": ");
+        put_str(&console_line, c->what);
+        put_str(&console_line, " (");
+        put_str(&console_line, skip_reason);
+        put_str(&console_line, ")\n");
+        console_flush();
+        return;
+    }
+    put_str(&console_line, c->mismatches == 0u ? "ok   " : "FAIL ");
+    put_str(&console_line, file);
+    put_str(&console_line, ": ");
+    put_str(&console_line, c->what);
+    put_str(&console_line, " (");
+    put_int(&console_line, rows);
+    put_str(&console_line, " rows");
+    if (c->mismatches != 0u) {
+        put_str(&console_line, "; ");
+        put_int(&console_line, c->mismatches);
+        put_str(&console_line, " differ, first at row ");
+        put_int(&console_line, c->first_row);
+        put_str(&console_line, ": got ");
+        put_int(&console_line, c->got);
+        put_str(&console_line, ", expected ");
+        put_int(&console_line, c->expected);
+    }
+    put_str(&console_line, ")\n");
+    console_flush();
+    if (c->mismatches == 0u) {
+        ++t->passed;
+    } else {
+        ++t->failed;
+    }
+}
+
+/* The force an ECU answered with in this period: the Force signal of its one ForceCmd, which must
+ * echo the sensor counter; anything else (no command, two commands, a wrong echo) is reported as
+ * the out-of-range value INT32_MIN so it can never match a real force. */
+static int64_t commanded_force(const capture_t *c, uint8_t sensor_counter)
+{
+    int64_t force = INT32_MIN;
+    unsigned commands = 0;
+    for (unsigned i = 0; i < c->count; ++i) {
+        if (c->frames[i].id == SUSPENSION_FORCE_CMD_FRAME_ID) {
+            struct suspension_force_cmd_t cmd;
+            ++commands;
+            if (suspension_force_cmd_unpack(&cmd, c->frames[i].data, c->frames[i].len) == 0 &&
+                cmd.sensor_counter_echo == sensor_counter) {
+                force = cmd.force;
+            }
+        }
+    }
+    return commands == 1u ? force : INT32_MIN;
+}
+
+static hal_can_frame_t sensor_frame(e2e_sender_t *tx, int16_t defl_raw, int16_t acc_raw)
+{
+    hal_can_frame_t frame = {SUSPENSION_SENSOR_FRAME_FRAME_ID, E2E_FRAME_LEN, {0}};
+    const struct suspension_sensor_frame_t signals = {
+        .sensor_crc = 0u, .sensor_counter = 0u, .susp_defl = defl_raw, .body_acc = acc_raw};
+    (void)suspension_sensor_frame_pack(frame.data, &signals, sizeof frame.data);
+    e2e_protect(tx, (uint16_t)frame.id, frame.data);
+    return frame;
+}
+
+/* Runs one golden file; returns 2 on bad input (nothing more is checked), else 0. */
+static int run_file(const char *path, writer_t *out, tally_t *tally)
+{
+    static reader_t in;
+    static ecu_t triggered;
+    static ecu_t periodic;
+    static e2e_sender_t sensor_tx;
+    static capture_t sent_triggered;
+    static capture_t sent_periodic;
+    ctrl_state_t state;
+    char line[LINE_CAP];
+    check_t vs_golden = {"ctrl_step force equals the golden force_raw", 0u, 0u, 0, 0};
+    check_t vs_triggered = {"triggered ecu_on_frame ForceCmd equals ctrl_step", 0u, 0u, 0, 0};
+    check_t vs_periodic = {"periodic ecu_on_tick ForceCmd equals ctrl_step", 0u, 0u, 0, 0};
+    unsigned rows = 0;
+    unsigned out_of_range = 0;
+    int status = 0;
+
+    in.handle = io_open(path, 0);
+    in.pos = in.len = 0u;
+    in.line_no = 0u;
+    if (in.handle < 0) {
+        put_str(&console_line, "error: cannot open golden file ");
+        put_str(&console_line, path);
+        put_str(&console_line, "\n");
+        console_flush();
+        return 2;
+    }
+    if (read_line(&in, line) != 1 || !starts_with(line, "defl_raw,acc_raw,force_raw")) {
+        put_str(&console_line, "error: ");
+        put_str(&console_line, path);
+        put_str(&console_line, ":1: header must start with defl_raw,acc_raw,force_raw\n");
+        console_flush();
+        io_close(in.handle);
+        return 2;
+    }
+
+    static const ecu_config_t triggered_config = {
+        ECU_TRIGGERED, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
+    static const ecu_config_t periodic_config = {
+        ECU_PERIODIC, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
+    mock_now_us = 0u;
+    ctrl_reset(&state);
+    e2e_sender_reset(&sensor_tx);
+    if (!ecu_init(&triggered, &ctrl_tables, &triggered_config) ||
+        !ecu_init(&periodic, &ctrl_tables, &periodic_config)) {
+        put_str(&console_line, "error: ecu_init rejected the generated tables or the config\n");
+        console_flush();
+        io_close(in.handle);
+        return 2;
+    }
+
+    for (;;) {
+        const int got = read_line(&in, line);
+        if (got == 0) {
+            break;
+        }
+        const char *cursor = line;
+        int64_t defl = 0, acc = 0, golden = 0;
+        const char *bad = 0;
+        if (got < 0) {
+            bad = "line unreadable or longer than 127 characters";
+        } else if (!parse_field(&cursor, INT16_MIN, INT16_MAX, &defl)) {
+            bad = "defl_raw is not an int16";
+        } else if (!parse_field(&cursor, INT16_MIN, INT16_MAX, &acc)) {
+            bad = "acc_raw is not an int16";
+        } else if (!parse_field(&cursor, INT32_MIN, INT32_MAX, &golden)) {
+            bad = "force_raw is not an int32";
+        }
+        if (bad != 0) {
+            put_str(&console_line, "error: ");
+            put_str(&console_line, path);
+            put_char(&console_line, ':');
+            put_int(&console_line, in.line_no);
+            put_str(&console_line, ": ");
+            put_str(&console_line, bad);
+            put_str(&console_line, "\n");
+            console_flush();
+            status = 2;
+            break;
+        }
+
+        const int32_t y[CTRL_NY] = {(int32_t)defl, (int32_t)acc};
+        const int32_t force = ctrl_step(&state, &ctrl_tables, y);
+        const hal_can_frame_t frame = sensor_frame(&sensor_tx, (int16_t)defl, (int16_t)acc);
+        const uint8_t counter = frame.data[1] & 0x0Fu;
+
+        mock_now_us += CTRL_SAMPLE_PERIOD_US;
+        sent_triggered.count = sent_triggered.overflow = 0u;
+        mock_capture = &sent_triggered;
+        ecu_on_frame(&triggered, &frame);
+
+        sent_periodic.count = sent_periodic.overflow = 0u;
+        mock_capture = &sent_periodic;
+        mock_rx[0] = frame;
+        mock_rx_count = 1u;
+        mock_rx_next = 0u;
+        ecu_on_tick(&periodic);
+
+        if (!suspension_sensor_frame_susp_defl_is_in_range((int16_t)defl) ||
+            !suspension_sensor_frame_body_acc_is_in_range((int16_t)acc)) {
+            ++out_of_range;
+        }
+        check_row(&vs_golden, rows, force, golden);
+        check_row(&vs_triggered, rows, commanded_force(&sent_triggered, counter), force);
+        check_row(&vs_periodic, rows, commanded_force(&sent_periodic, counter), force);
+
+        put_int(out, rows);
+        put_char(out, ' ');
+        put_int(out, force);
+        put_str(out, " T");
+        put_frames(out, &sent_triggered);
+        put_str(out, " P");
+        put_frames(out, &sent_periodic);
+        put_char(out, '\n');
+        ++rows;
+    }
+    io_close(in.handle);
+    if (status == 0 && rows == 0u) {
+        put_str(&console_line, "error: ");
+        put_str(&console_line, path);
+        put_str(&console_line, ": no data rows\n");
+        console_flush();
+        status = 2;
+    }
+    if (status == 0) {
+        /* A sample outside the DBC range is rejected by the ECU by design (fail-safe ramp, then
+         * recovery with a controller reset), so its forces then follow the supervisor, not the
+         * bare step; the host/target comparison still covers those rows bit for bit. */
+        const char *skip = out_of_range > 0u ? "signals outside the DBC range: supervisor path" : 0;
+        report(tally, path, &vs_golden, rows, 0);
+        report(tally, path, &vs_triggered, rows, skip);
+        report(tally, path, &vs_periodic, rows, skip);
+    }
+    return status;
+}
+
+int harness_main(int argc, char **argv)
+{
+    static writer_t out;
+    tally_t tally = {0u, 0u};
+    int status = 0;
+
+    console_line.handle = io_console();
+    if (argc < 3) {
+        put_str(&console_line, "usage: cross-harness OUT.txt GOLDEN.csv...\n");
+        console_flush();
+        return 2;
+    }
+    out.handle = io_open(argv[1], 1);
+    out.len = 0u;
+    out.failed = false;
+    if (out.handle < 0) {
+        put_str(&console_line, "error: cannot create output file ");
+        put_str(&console_line, argv[1]);
+        put_str(&console_line, "\n");
+        console_flush();
+        return 2;
+    }
+    for (int i = 2; i < argc && status == 0; ++i) {
+        put_str(&out, "# ");
+        put_str(&out, argv[i]);
+        put_char(&out, '\n');
+        status = run_file(argv[i], &out, &tally);
+    }
+    flush(&out);
+    io_close(out.handle);
+    if (out.failed) {
+        put_str(&console_line, "error: writing the output file ");
+        put_str(&console_line, argv[1]);
+        put_str(&console_line, " failed\n");
+        console_flush();
+        return 2;
+    }
+    if (status != 0) {
+        return status;
+    }
+    put_int(&console_line, tally.passed);
+    put_str(&console_line, " passed, ");
+    put_int(&console_line, tally.failed);
+    put_str(&console_line, " failed\n");
+    console_flush();
+    return tally.failed == 0u ? 0 : 1;
+}

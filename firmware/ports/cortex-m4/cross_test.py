@@ -1,0 +1,174 @@
+"""The cross-test: the control core on an emulated Cortex-M4 against its host build, bit for bit.
+
+usage: cross_test.py --qemu QEMU --timeout S --target ELF --host EXE --out DIR --golden-dir DIR
+
+Both builds of ``cross_harness.c`` run every golden CSV in ``--golden-dir``; each checks its own
+forces against the golden ``force_raw`` column and writes one output line per row (force and every
+frame the ECU sent, hex). Then the two output files are compared section by section (one section
+per golden file). Checks: the host run, the target run (which must end by itself through
+semihosting), and one equality per golden file. Prints ``N passed, N failed``; exit 0 only when
+nothing failed, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from qemu_run import QemuError, find_qemu, run_qemu
+
+
+def sections(text: str) -> dict[str, list[str]]:
+    """Split harness output into ``{golden path: row lines}`` at its ``# path`` header lines."""
+    result: dict[str, list[str]] = {}
+    current: list[str] | None = None
+    for line in text.splitlines():
+        if line.startswith("# "):
+            current = result.setdefault(line[2:], [])
+        elif current is None:
+            raise ValueError(f"harness output: row line before any '# file' header: {line!r}")
+        else:
+            current.append(line)
+    return result
+
+
+def first_difference(host: list[str], target: list[str]) -> str | None:
+    """None when equal, else a description of the first differing row."""
+    for row, (h, t) in enumerate(zip(host, target, strict=False)):
+        if h != t:
+            return f"row {row}: host {h!r} != target {t!r}"
+    if len(host) != len(target):
+        return f"host has {len(host)} rows, target {len(target)}"
+    return None
+
+
+def compare(host_text: str, target_text: str, goldens: list[str]) -> list[tuple[bool, str]]:
+    """One (passed, message) per golden file: its section equal in both outputs."""
+    host, target = sections(host_text), sections(target_text)
+    checks = []
+    for golden in goldens:
+        if golden not in host or golden not in target:
+            missing = "host" if golden not in host else "target"
+            checks.append((False, f"{golden}: no output from the {missing} run"))
+            continue
+        diff = first_difference(host[golden], target[golden])
+        rows = len(host[golden])
+        checks.append((diff is None, f"{golden}: target output equals host output bit for bit "
+                                     f"({rows} rows)" + ("" if diff is None else f"; {diff}")))
+    return checks
+
+
+SUMMARY = re.compile(r"^(\d+) passed, (\d+) failed$", re.MULTILINE)
+
+
+def harness_counts(output: str) -> tuple[int, int] | None:
+    """(passed, failed) from the harness's final summary line, None when it printed none."""
+    found = SUMMARY.findall(output)
+    return (int(found[-1][0]), int(found[-1][1])) if found else None
+
+
+def judge(what: str, returncode: int | None, stdout: str, timeout_s: float
+          ) -> tuple[int, int, list[tuple[bool, str]]]:
+    """Counts of a QEMU image's own checks, plus a failed check when it did not end cleanly.
+
+    A run that was killed by the timeout, printed no summary, or whose exit status disagrees with
+    its summary (a fault handler's exit, say) is one failure on top of what it reported.
+    """
+    counts = harness_counts(stdout)
+    passed, failed = counts if counts is not None else (0, 0)
+    if returncode is None:
+        return passed, failed, [(False, f"{what} did not exit within {timeout_s:g} s "
+                                        "(killed by the timeout guard)")]
+    if counts is None or (returncode != 0) != (failed > 0):
+        return passed, failed, [(False, f"{what} (QEMU mps2-an386) exit status {returncode} "
+                                        "without a consistent summary line")]
+    return passed, failed, []
+
+
+def echo(prefix: str, text: str) -> None:
+    for line in text.splitlines():
+        print(f"{prefix} | {line}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--qemu", default="qemu-system-arm")
+    parser.add_argument("--timeout", type=float, default=120.0, help="seconds per QEMU run")
+    parser.add_argument("--target", required=True, help="cross-harness.elf (mps2-an386)")
+    parser.add_argument("--host", required=True, help="host build of the harness")
+    parser.add_argument("--out", required=True, help="directory for the two outputs")
+    parser.add_argument("--golden-dir", required=True)
+    parser.add_argument("--target-checks", help="target-checks.elf: startup and SysTick on QEMU")
+    args = parser.parse_args(argv)
+
+    goldens = sorted(str(p) for p in Path(args.golden_dir).glob("*.csv"))
+    if not goldens:
+        print(f"cross-test: --golden-dir {args.golden_dir}: no *.csv golden files "
+              "(run `make golden`)", file=sys.stderr)
+        return 2
+    for path, what in ((args.target, "--target"), (args.host, "--host"),
+                       (args.target_checks, "--target-checks")):
+        if path is not None and not Path(path).is_file():
+            print(f"cross-test: {what} {path}: no such file", file=sys.stderr)
+            return 2
+    try:
+        qemu = find_qemu(args.qemu)
+    except QemuError as error:
+        print(f"cross-test: {error}", file=sys.stderr)
+        return 2
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    host_out, target_out = out / "host.txt", out / "target.txt"
+    for stale in (host_out, target_out):
+        stale.unlink(missing_ok=True)
+
+    checks: list[tuple[bool, str]] = []
+    passed = failed = 0
+    if args.target_checks is not None:
+        try:
+            run = run_qemu(qemu, args.target_checks, ["target-checks"], args.timeout)
+        except QemuError as error:
+            print(f"cross-test: {error}", file=sys.stderr)
+            return 2
+        echo("checks", run.stdout + run.stderr)
+        p, f, check = judge("target-checks", run.returncode, run.stdout, args.timeout)
+        passed, failed = passed + p, failed + f
+        checks += check
+
+    host = subprocess.run([args.host, str(host_out), *goldens], capture_output=True, text=True,
+                          check=False)
+    echo("host  ", host.stdout + host.stderr)
+    checks.append((host.returncode == 0, f"host harness exit status {host.returncode}"))
+
+    try:
+        target = run_qemu(qemu, args.target, ["cross-harness", str(target_out), *goldens],
+                          args.timeout)
+    except QemuError as error:
+        print(f"cross-test: {error}", file=sys.stderr)
+        return 2
+    echo("target", target.stdout + target.stderr)
+    # The target's own checks (forces against the golden column, frame path) count one by one.
+    p, f, check = judge("target harness", target.returncode, target.stdout, args.timeout)
+    passed, failed = passed + p, failed + f
+    checks += check
+
+    if host_out.is_file() and target_out.is_file():
+        checks += compare(host_out.read_text(), target_out.read_text(), goldens)
+    else:
+        checks.append((False, "an output file is missing: " +
+                       ", ".join(str(p) for p in (host_out, target_out) if not p.is_file())))
+
+    for ok, message in checks:
+        print(f"{'ok  ' if ok else 'FAIL'} {message}")
+    failed += sum(1 for ok, _ in checks if not ok)
+    passed += sum(1 for ok, _ in checks if ok)
+    print(f"{passed} passed, {failed} failed")
+    return 0 if failed == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,19 @@
+/* firmware/core/hal.h on the STM32F407: time from SysTick, CAN through bxCAN1. */
+#include "bxcan.h"
+#include "hal.h"
+#include "systick.h"
+
+uint32_t hal_time_us(void)
+{
+    return systick_time_us();
+}
+
+bool hal_can_send(const hal_can_frame_t *frame)
+{
+    return bxcan_send(frame);
+}
+
+bool hal_can_receive(hal_can_frame_t *frame)
+{
+    return bxcan_receive(frame);
+}

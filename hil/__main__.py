@@ -1,0 +1,7 @@
+"""Entry point of ``python -m hil`` (see hil.cli)."""
+
+import sys
+
+from hil.cli import main
+
+sys.exit(main())

@@ -1,0 +1,265 @@
+"""``python -m hil``: bench runs (``run``), the demo comparison (``demo``), scenario ``list``.
+
+Exit codes: 0 done, 1 a run failed (bus, firmware, the demo's 1 % check), 2 bad options or input
+files (the message names the option, field or file line).
+
+Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
+``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from contextlib import ExitStack
+from pathlib import Path
+
+from codegen.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
+from hil import scenarios
+from hil.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
+from hil.road import RoadError
+from hil.run import progress_bar, run_scenario
+from hil.sensors import SensorError, SensorSet
+
+BUILD = Path(__file__).resolve().parent.parent / "build"
+DEMO_SCENARIOS = ("class-b-30", "bump")
+DEMO_CONTROLLERS = ("firmware", "c2", "passive")
+# Issue #4: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
+REL_ERR_LIMIT = 0.01
+PROGRESS_MIN_STEPS = 5000
+
+
+class UsageError(ValueError):
+    """Bad options or input: reported with the option/field named, exit 2."""
+
+
+def _finite(kind: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not math.isfinite(value) or (kind == "positive" and value <= 0):
+            raise argparse.ArgumentTypeError(f"must be a {kind} number, got {text!r}")
+        return value
+    return parse
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def _substeps(text: str) -> int:
+    value = _seed(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE, metavar="FILE",
+                   help="vehicle file (default: %(default)s)")
+    p.add_argument("--design", type=Path, default=DEFAULT_DESIGN, metavar="FILE",
+                   help="design.json from `make design-json` (default: %(default)s)")
+    p.add_argument("--duration", type=_finite("positive"), metavar="S",
+                   help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
+                   help="seeds the road and the sensor noise (default: 0)")
+    p.add_argument("--bus", default="auto", metavar="auto|vcan0|vm|IFACE",
+                   help="CAN bus for the firmware: an interface here, a VM, or auto (default)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the firmware run at the sample period instead of lock-step")
+    p.add_argument("--firmware-binary", type=Path, metavar="FILE",
+                   help="ECU executable (default: hil.bus's, build/firmware/suspension-ecu)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="python -m hil", description=__doc__.split("\n")[0])
+    sub = top.add_subparsers(dest="command", required=True, metavar="{run,demo,list}")
+
+    run = sub.add_parser("run", help="one scenario with one controller")
+    run.add_argument("--scenario", required=True, metavar="NAME",
+                     help=f"one of: {', '.join(scenarios.names())}")
+    run.add_argument("--controller", choices=ALL_CONTROLLERS, default="firmware",
+                     help="firmware over CAN (default) or an in-process controller")
+    _common(run)
+    run.add_argument("--out", type=Path, metavar="DIR",
+                     help="results directory (default: build/hil/<scenario>[/<controller>])")
+    run.add_argument("--road-csv", metavar="FILE", help="distance_m,height_m profile (csv)")
+    run.add_argument("--speed", type=_finite("positive"), metavar="M_S",
+                     help="speed over the --road-csv profile (m/s)")
+    run.add_argument("--defl-bias", type=_finite("finite"), default=0.0, metavar="M",
+                     help="bias of the deflection sensor (m)")
+    run.add_argument("--acc-bias", type=_finite("finite"), default=0.0, metavar="M_S2",
+                     help="bias of the accelerometer (m/s²)")
+    run.add_argument("--substeps", type=_substeps, default=1, metavar="N",
+                     help="plant steps per sample period (road sampled that finely)")
+
+    demo = sub.add_parser("demo", help="class-b-30 and bump with firmware, c2 and passive")
+    _common(demo)
+    demo.add_argument("--controllers", default=",".join(DEMO_CONTROLLERS), metavar="LIST",
+                      help="comma-separated (default: %(default)s)")
+
+    sub.add_parser("list", help="print the scenario names")
+    return top
+
+
+def default_out(scenario: str, controller: str) -> Path:
+    base = BUILD / "hil" / scenario
+    return base if controller == "firmware" else base / controller
+
+
+def _bus_modules():
+    try:
+        from hil import bus, vm
+    except ImportError as exc:
+        raise RuntimeError(f"the CAN bus support (hil.bus, hil.vm) is not available: {exc}") \
+            from exc
+    return bus, vm
+
+
+def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None, int | None]:
+    """(iface, None) to run here, or (None, exit code) when the command was re-run in the VM."""
+    if not needs_bus:
+        if args.realtime:
+            raise UsageError("--realtime: only with the firmware controller (the bus link paces)")
+        return None, None
+    bus, vm = _bus_modules()
+    iface = bus.resolve_bus(args.bus)
+    if iface == "vm":
+        return None, vm.reexec_in_vm(list(argv))  # it sets --bus vcan0 for the guest
+    return iface, None
+
+
+def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
+             out_dir: Path, sensors: SensorSet) -> dict:
+    """Run one controller on one scenario, the float design alongside."""
+    reference = None if controller == "float" else design.link("float")
+    n_steps = (args.duration or scenario.duration) / vehicle.dt
+    show = sys.stderr.isatty() and (n_steps >= PROGRESS_MIN_STEPS or args.realtime)
+    progress = progress_bar(f"{scenario.name}/{controller}") if show else None
+    with ExitStack() as stack:
+        if controller == "firmware":
+            bus, _ = _bus_modules()
+            kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
+            link = stack.enter_context(bus.firmware_link(
+                iface, log_path=out_dir / "bus.log", realtime=args.realtime,
+                period_s=vehicle.dt, **kwargs))
+        else:
+            link = design.link(controller)
+            stack.callback(link.close)
+        return run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
+                            seed=args.seed, reference=reference, sensors=sensors,
+                            substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
+                            progress=progress)
+
+
+def _load(args):
+    vehicle = load_vehicle(args.vehicle)
+    return vehicle, load_design(vehicle, args.design)
+
+
+def cmd_run(args, argv: Sequence[str]) -> int:
+    vehicle, design = _load(args)
+    scenario = scenarios.build(args.scenario, vehicle, road_csv=args.road_csv, speed=args.speed)
+    sensors = SensorSet.from_vehicle(vehicle, args.defl_bias, args.acc_bias)
+    iface, code = _resolve_bus(args, args.controller == "firmware", argv)
+    if code is not None:
+        return code
+    out_dir = args.out or default_out(scenario.name, args.controller)
+    result = _one_run(args, vehicle, design, scenario, args.controller, iface, out_dir, sensors)
+    print(format_table([result]))
+    print(f"results: {out_dir}/metrics.json" + (", plots: " + ", ".join(result["plots"])
+                                                 if result.get("plots") else ""))
+    return 0
+
+
+def cmd_demo(args, argv: Sequence[str]) -> int:
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in ALL_CONTROLLERS]
+    if bad or not controllers:
+        raise UsageError(f"--controllers: unknown {bad or controllers!r}; choose from "
+                         f"{', '.join(ALL_CONTROLLERS)}")
+    vehicle, design = _load(args)
+    built = [scenarios.build(name, vehicle) for name in DEMO_SCENARIOS]
+    iface, code = _resolve_bus(args, "firmware" in controllers, argv)
+    if code is not None:
+        return code
+    sensors = SensorSet.from_vehicle(vehicle)
+    results = []
+    for scenario in built:
+        for controller in controllers:
+            out_dir = default_out(scenario.name, controller)
+            results.append(_one_run(args, vehicle, design, scenario, controller, iface, out_dir,
+                                    sensors))
+    print(format_table(results))
+    print("\nplots:")
+    for r in results:
+        for p in r.get("plots", []):
+            print(f"  {p}")
+    failed = [r for r in results if r["controller"] == "firmware" and r["reference"]
+              and not r["reference"]["rel_err"] <= REL_ERR_LIMIT]
+    for r in failed:
+        print(f"FAIL: {r['scenario']}: firmware differs from the float design by "
+              f"{100 * r['reference']['rel_err']:.3f} % (limit {100 * REL_ERR_LIMIT:g} %)",
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
+def format_table(results: list[dict]) -> str:
+    """Comparison table: RMS and peaks, constraint verdicts, change against passive and float."""
+    head = (f"{'scenario':<12} {'controller':<10} {'rms acc':>8} {'rms defl':>9} {'rms load':>9} "
+            f"{'rms F':>7} {'pk acc':>7} {'pk defl':>8} {'pk load':>8} {'pk F':>7} "
+            f"{'stroke':>6} {'load':>5} {'force':>5} {'vs pass.':>8} {'vs float':>9}")
+    units = (f"{'':<12} {'':<10} {'m/s²':>8} {'mm':>9} {'N':>9} {'N':>7} {'m/s²':>7} "
+             f"{'mm':>8} {'N':>8} {'N':>7} {'':>6} {'':>5} {'':>5} {'acc':>8} {'acc':>9}")
+    lines = [head, units]
+    passive = {r["scenario"]: r["rms"]["body_acc"] for r in results if r["controller"] == "passive"}
+    for r in results:
+        rms, pk, ok = r["rms"], r["peak"], r["constraints"]
+        base = passive.get(r["scenario"])
+        vs_passive = (f"{100 * (rms['body_acc'] / base - 1):+7.1f}%"
+                      if base and r["controller"] != "passive" else f"{'-':>8}")
+        ref = r.get("reference")
+        vs_float = (f"{100 * ref['rel_err']:8.4f}%" if ref and ref["rel_err"] is not None
+                    and r["controller"] != "float" else f"{'-':>9}")
+        lines.append(
+            f"{r['scenario']:<12} {r['controller']:<10} {rms['body_acc']:8.3f} "
+            f"{1e3 * rms['susp_defl']:9.2f} {rms['tire_load']:9.1f} {rms['force']:7.1f} "
+            f"{pk['body_acc']:7.2f} {1e3 * pk['susp_defl']:8.2f} {pk['tire_load']:8.1f} "
+            f"{pk['force']:7.1f} {_verdict(ok['stroke_ok']):>6} {_verdict(ok['tire_load_ok']):>5} "
+            f"{_verdict(ok['force_ok']):>5} {vs_passive} {vs_float}")
+    lines.append("constraints judged on 3·RMS for random roads, peaks for bumps; "
+                 "'vs float' = |ΔRMS body acc.| against the float design in lock-step")
+    return "\n".join(lines)
+
+
+def _verdict(ok: bool) -> str:
+    return "ok" if ok else "FAIL"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    p = parser()
+    args = p.parse_args(argv)  # exits 2 with the option named on bad syntax
+    if args.command == "list":
+        print("\n".join(scenarios.names()))
+        return 0
+    sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
+    try:
+        return sub(args, argv)
+    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError) as exc:
+        print(f"python -m hil {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except (RuntimeError, OSError, ArithmeticError) as exc:
+        print(f"python -m hil {args.command}: failed: {exc}", file=sys.stderr)
+        return 1

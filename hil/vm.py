@@ -1,0 +1,212 @@
+"""Run a command inside one virtme-ng VM whose kernel has vcan, for hosts without SocketCAN.
+
+The VM boots the newest ``/boot/vmlinuz-*`` with QEMU (TCG: KVM hangs on the machines this was
+built on; ``HIL_VM_KVM=1`` allows it), sees the host's file system read-only and the repository
+read-write (so results land in ``build/`` on the host), loads ``vcan``, brings ``vcan0`` up and
+runs the command as root from the repository root with ``.venv/bin`` on ``PATH``.
+
+The guest writes the command's exit code to a file in the repository; the host reads it back,
+so the code reaches the caller even if virtme-ng does not pass it on.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+VENV_BIN = REPO / ".venv" / "bin"
+VM_WORK = REPO / "build" / "vm"
+GUEST_IFACE = "vcan0"
+# Exit code of the guest script when vcan0 cannot be made (distinct from pytest's and make's).
+VCAN_SETUP_FAILED = 90
+INSTALL_HINT = (
+    "install QEMU and a kernel with vcan (Debian: apt-get install -y qemu-system-x86 "
+    "linux-image-amd64) and virtme-ng (make venv installs it), or give the host a vcan "
+    "interface (modprobe vcan; ip link add dev vcan0 type vcan; ip link set up vcan0)"
+)
+
+
+class VmUnavailable(RuntimeError):
+    """No VM can be booted here; the message names what is missing and what to install."""
+
+
+def _version_key(kernel: Path) -> tuple:
+    """Sort key of ``vmlinuz-6.1.0-58-amd64``: the numbers in the release, compared as numbers."""
+    return tuple(int(n) for n in re.findall(r"\d+", kernel.name.removeprefix("vmlinuz-")))
+
+
+def newest_kernel(boot: Path = Path("/boot")) -> Path:
+    """The ``vmlinuz-*`` in ``boot`` with the highest release number; VmUnavailable if none."""
+    kernels = sorted(boot.glob("vmlinuz-*"), key=_version_key)
+    if not kernels:
+        raise VmUnavailable(f"no kernel image {boot}/vmlinuz-* to boot; {INSTALL_HINT}")
+    return kernels[-1]
+
+
+def _vng() -> str | None:
+    """Path of the ``vng`` launcher: the repository's venv first, then PATH."""
+    local = VENV_BIN / "vng"
+    return str(local) if os.access(local, os.X_OK) else shutil.which("vng")
+
+
+def vm_problem() -> str | None:
+    """Why no VM can boot here (a sentence with the fix), or None when all is present."""
+    if _vng() is None:
+        return f"virtme-ng (vng) not found in {VENV_BIN} or on PATH; {INSTALL_HINT}"
+    if shutil.which("qemu-system-x86_64") is None:
+        return f"qemu-system-x86_64 not found on PATH; {INSTALL_HINT}"
+    try:
+        kernel = newest_kernel()
+    except VmUnavailable as exc:
+        return str(exc)
+    if not os.access(kernel, os.R_OK):
+        return f"kernel image {kernel} is not readable by this user; run as root or {INSTALL_HINT}"
+    release = kernel.name.removeprefix("vmlinuz-")
+    if not any((Path("/lib/modules") / release).glob("kernel/drivers/net/can/vcan.ko*")):
+        return f"kernel {release} has no vcan module under /lib/modules/{release}; {INSTALL_HINT}"
+    return None
+
+
+def _guest_script(command: list[str], rc_file: Path, env: dict[str, str]) -> str:
+    """Shell script the guest runs: make vcan0, run ``command``, record its exit code."""
+    exports = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(env.items()))
+    rc = shlex.quote(str(rc_file))
+    return "\n".join([
+        "#!/bin/sh",
+        f"if ! {{ modprobe vcan && ip link add dev {GUEST_IFACE} type vcan"
+        f" && ip link set up {GUEST_IFACE}; }}; then",
+        f"  echo 'vm: could not create {GUEST_IFACE} in the guest' >&2",
+        f"  echo {VCAN_SETUP_FAILED} > {rc}; exit {VCAN_SETUP_FAILED}",
+        "fi",
+        f"cd {shlex.quote(str(REPO))} || exit 91",
+        f"export {exports}",
+        shlex.join(command),
+        "rc=$?",
+        f"echo $rc > {rc}",
+        "exit $rc",
+        "",
+    ])
+
+
+def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
+              env: dict[str, str] | None = None) -> int:
+    """Boot one VM with ``vcan0`` up, run ``command`` in the repository root, return its exit code.
+
+    Parameters
+    ----------
+    command : argv of the command to run in the guest (looked up on the guest's PATH, which starts
+        with the repository's ``.venv/bin``).
+    timeout_s : wall-clock limit for boot and command; on expiry the VM is killed and
+        TimeoutError raised.
+    env : extra environment variables for the command, on top of the host's ``HIL_*`` ones
+        (``PYTHONPATH`` is the repository already).
+
+    Raises
+    ------
+    VmUnavailable : when no VM can be booted here (the message says what to install), or when the
+        guest never reached the end of the script (no exit code written back).
+    """
+    if not command:
+        raise ValueError("run_in_vm: command is empty")
+    problem = vm_problem()
+    if problem is not None:
+        raise VmUnavailable(problem)
+    VM_WORK.mkdir(parents=True, exist_ok=True)
+    # The host's HIL_* settings (e.g. HIL_ECU_BINARY) reach the guest; the rest is fixed.
+    forwarded = {k: v for k, v in os.environ.items() if k.startswith("HIL_")}
+    guest_env = {"PATH": f"{VENV_BIN}:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
+                 "PYTHONPATH": str(REPO), "HOME": "/root", "PYTHONDONTWRITEBYTECODE": "1",
+                 **forwarded, **(env or {}), "HIL_IN_VM": "1"}
+    with tempfile.TemporaryDirectory(dir=VM_WORK, prefix="run-") as work:
+        rc_file = Path(work) / "rc"
+        script = Path(work) / "guest.sh"
+        script.write_text(_guest_script(command, rc_file, guest_env))
+        vng = [_vng(), "--run", str(newest_kernel()), "--user", "root", "--cpus", "2",
+               "--memory", "2G", "--rwdir", str(REPO), "--cwd", str(REPO),
+               "--exec", f"sh {shlex.quote(str(script))}"]
+        if os.environ.get("HIL_VM_KVM") != "1":
+            vng.insert(3, "--disable-kvm")
+        host_env = {**os.environ, "PATH": f"{VENV_BIN}:{os.environ.get('PATH', '/usr/bin:/bin')}"}
+        proc = subprocess.Popen(vng, env=host_env, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+        try:
+            vng_rc = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, 9)
+            proc.wait()
+            raise TimeoutError(f"VM did not finish within {timeout_s:.0f} s; killed") from None
+        except BaseException:
+            os.killpg(proc.pid, 9)
+            proc.wait()
+            raise
+        if not rc_file.exists():
+            raise VmUnavailable(f"the VM exited ({vng} returned {vng_rc}) without running the "
+                                f"command to the end; see the console output above")
+        return int(rc_file.read_text().strip())
+
+
+def with_bus(argv: list[str], iface: str) -> list[str]:
+    """``argv`` with any ``--bus X`` / ``--bus=X`` replaced by one ``--bus iface`` at the end."""
+    out, skip = [], False
+    for i, arg in enumerate(argv):
+        if skip:
+            skip = False
+        elif arg == "--bus":
+            if i + 1 >= len(argv):
+                raise ValueError("--bus needs a value (auto, vcan0, an interface name or vm)")
+            skip = True
+        elif not arg.startswith("--bus="):
+            out.append(arg)
+    return [*out, "--bus", iface]
+
+
+def reexec_in_vm(argv: list[str]) -> int:
+    """Run ``python -m hil <argv>`` (its ``--bus`` set to vcan0) inside one VM; its exit code."""
+    return run_in_vm([sys.executable, "-m", "hil", *with_bus(argv, GUEST_IFACE)])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.vm [--vm] -- COMMAND...``: run COMMAND where a SocketCAN bus exists.
+
+    On the host when it has (or can make) a vcan interface, named to the command in
+    ``$HIL_BUS_IFACE``; otherwise, or with ``--vm``, inside one VM on vcan0. The command sees
+    ``HIL_REQUIRE_BUS=1`` (bus tests then fail instead of skipping). Exit code: the command's;
+    1 when neither a host bus nor a VM is possible (the message says what to install).
+    """
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m hil.vm", description=main.__doc__.split("\n")[0])
+    p.add_argument("--vm", action="store_true", help="use the VM even if the host has a bus")
+    p.add_argument("--timeout", type=float, default=3600.0, metavar="S",
+                   help="limit for boot and command (default: %(default)s s)")
+    p.add_argument("command", nargs=argparse.REMAINDER, help="the command, after --")
+    args = p.parse_args(argv)
+    command = args.command[1:] if args.command[:1] == ["--"] else args.command
+    if not command:
+        p.error("no command given (python -m hil.vm -- COMMAND ...)")
+    env = {"HIL_REQUIRE_BUS": "1"}
+    try:
+        if not args.vm:
+            from hil.bus import resolve_bus  # hil.bus imports this module
+
+            iface = resolve_bus("auto")
+            if iface != "vm":
+                print(f"python -m hil.vm: host interface {iface}", file=sys.stderr)
+                host_env = {**os.environ, **env, "HIL_BUS_IFACE": iface}
+                return subprocess.run(command, env=host_env, check=False).returncode
+        print("python -m hil.vm: no SocketCAN on the host; booting a VM", file=sys.stderr)
+        return run_in_vm(command, timeout_s=args.timeout, env=env)
+    except (RuntimeError, TimeoutError) as exc:
+        print(f"python -m hil.vm: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

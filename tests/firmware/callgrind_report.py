@@ -1,0 +1,115 @@
+"""Turn a callgrind profile of fw-bench into build/bench/firmware.json (``make bench-firmware``).
+
+Instructions per call of a function f are its inclusive cost summed over every call site,
+divided by the number of calls::
+
+    Ir_per_call(f) = Σ_sites inclusive_Ir(site → f) / Σ_sites calls(site → f)
+
+read from the ``cfn=`` / ``calls=`` records of the callgrind output file (format: valgrind manual,
+"Callgrind Format Specification").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+FUNCTIONS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick")
+_NAME = re.compile(r"^\((\d+)\)(?: (.*))?$")
+
+
+def _resolve(spec: str, names: dict[str, str]) -> str:
+    """Name of a possibly compressed ``(id) name`` / ``(id)`` specification."""
+    m = _NAME.match(spec.strip())
+    if not m:
+        return spec.strip()
+    ident, name = m.groups()
+    if name is not None:
+        names[ident] = name
+        return name
+    if ident not in names:
+        raise ValueError(f"callgrind: compressed name ({ident}) used before its definition")
+    return names[ident]
+
+
+def inclusive_costs(text: str) -> dict[str, tuple[int, int]]:
+    """{function: (calls, inclusive Ir)} over all call sites in a callgrind file."""
+    if not re.search(r"^events:\s*Ir\b", text, re.M):
+        raise ValueError("callgrind: expected an 'events: Ir' profile")
+    names: dict[str, str] = {}
+    totals: dict[str, list[int]] = {}
+    callee = None
+    pending = None
+    for line in text.splitlines():
+        if line.startswith("fn="):
+            _resolve(line[3:], names)
+        elif line.startswith("cfn="):
+            callee = _resolve(line[4:], names)
+        elif line.startswith("calls="):
+            pending = (callee, int(line[6:].split()[0]))
+        elif pending is not None and line[:1] in "+-*0123456789":
+            parts = line.split()
+            name, calls = pending
+            entry = totals.setdefault(name, [0, 0])
+            entry[0] += calls
+            entry[1] += int(parts[1]) if len(parts) > 1 else 0
+            pending = None
+    return {name: (c, ir) for name, (c, ir) in totals.items()}
+
+
+def tool_version(cmd: list[str]) -> str:
+    """First line of ``cmd``'s output, or 'unknown'."""
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False).stdout
+    except OSError:
+        return "unknown"
+    return out.splitlines()[0].strip() if out else "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--callgrind", type=Path, required=True, help="callgrind.out file of fw-bench")
+    p.add_argument("--meta", type=Path, required=True, help="JSON fw-bench wrote")
+    p.add_argument("--golden", type=Path, required=True, help="golden.json of fw-tests")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    try:
+        costs = inclusive_costs(args.callgrind.read_text())
+        meta = json.loads(args.meta.read_text())
+        golden = json.loads(args.golden.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"callgrind_report: {exc}", file=sys.stderr)
+        return 1
+    missing = [f for f in FUNCTIONS if f not in costs or costs[f][0] == 0]
+    if missing:
+        print(f"callgrind_report: no calls of {', '.join(missing)} in {args.callgrind} "
+              "(inlined or not run?)", file=sys.stderr)
+        return 1
+    per_call = {f: round(costs[f][1] / costs[f][0], 1) for f in FUNCTIONS}
+    report = {
+        "part": "firmware",
+        "host_instructions_per_call": per_call,
+        "calls": {f: costs[f][0] for f in FUNCTIONS},
+        "controller": {"nx": meta["nx"], "ny": meta["ny"]},
+        "golden_max_float_error_N": golden["max_float_error_N"],
+        "golden_float_bound_N": golden["float_bound_N"],
+        "golden_runs": golden["runs"],
+        "method": "valgrind --tool=callgrind on fw-bench (gcc -O2, x86-64 host, mock HAL); "
+                  "inclusive Ir per call averaged over all calls",
+        "tools": {"valgrind": tool_version(["valgrind", "--version"]),
+                  "cc": tool_version(["gcc", "--version"])},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    tmp.replace(args.out)
+    print(f"{args.out}: " + ", ".join(f"{f} {v:.0f} instructions" for f, v in per_call.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

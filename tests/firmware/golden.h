@@ -1,0 +1,16 @@
+/* Golden-vector tests: each CSV (header defl_raw,acc_raw,force_raw,force_float_N, one row per step
+ * from x = 0, written by codegen) is run through ctrl_step() with the generated ctrl_tables. */
+#ifndef GOLDEN_H
+#define GOLDEN_H
+
+#include <stdbool.h>
+
+typedef struct {
+    double float_bound_N;     /* allowed |fixed - float| force */
+    const char *report_path;  /* JSON summary of the runs, or NULL */
+} golden_options_t;
+
+/* One test per path; false only when the report cannot be written. */
+bool golden_run_all(const golden_options_t *options, char **paths, int count);
+
+#endif

@@ -1,0 +1,98 @@
+"""Helpers of `make bench-firmware` and `make test-firmware`: callgrind parsing, bound reading."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+callgrind_report = _load("callgrind_report")
+float_bound = _load("float_bound")
+
+# Two call sites of ctrl_step (one from main, one from ecu_on_frame), compressed names reused.
+PROFILE = """\
+version: 1
+creator: callgrind-3.19.0
+events: Ir
+fl=(1) bench_main.c
+fn=(1) main
+0 10
+cfl=(2) controller.c
+cfn=(2) ctrl_step
+calls=3 0
+0 1200
+cfn=(3) ecu_on_frame
+calls=2 0
+0 3000
+fl=(3) ecu.c
+fn=(3)
+0 50
+cfl=(2)
+cfn=(2)
+calls=2 0
++2 800
+"""
+
+
+def test_inclusive_costs_sum_every_call_site():
+    costs = callgrind_report.inclusive_costs(PROFILE)
+    assert costs["ctrl_step"] == (5, 2000)
+    assert costs["ecu_on_frame"] == (2, 3000)
+    assert "main" not in costs  # never called
+
+
+def test_inclusive_costs_reject_other_profiles():
+    with pytest.raises(ValueError, match="events: Ir"):
+        callgrind_report.inclusive_costs("events: Dr\n")
+    with pytest.raises(ValueError, match=r"\(7\)"):
+        callgrind_report.inclusive_costs("events: Ir\ncfn=(7)\ncalls=1 0\n0 5\n")
+
+
+def test_report_needs_every_function(tmp_path):
+    (tmp_path / "cg.out").write_text(PROFILE)
+    (tmp_path / "meta.json").write_text(json.dumps({"nx": 2, "ny": 2}))
+    (tmp_path / "golden.json").write_text(json.dumps(
+        {"float_bound_N": 1.0, "runs": [], "max_float_error_N": 0.5}))
+    args = ["--callgrind", str(tmp_path / "cg.out"), "--meta", str(tmp_path / "meta.json"),
+            "--golden", str(tmp_path / "golden.json"), "--out", str(tmp_path / "fw.json")]
+    assert callgrind_report.main(args) == 1  # ecu_on_tick missing
+    assert not (tmp_path / "fw.json").exists()
+    (tmp_path / "cg.out").write_text(PROFILE + "cfn=(4) ecu_on_tick\ncalls=4 0\n0 4000\n")
+    assert callgrind_report.main(args) == 0
+    report = json.loads((tmp_path / "fw.json").read_text())
+    assert report["host_instructions_per_call"] == {
+        "ctrl_step": 400.0, "ecu_on_frame": 1500.0, "ecu_on_tick": 1000.0}
+    assert report["golden_max_float_error_N"] == 0.5
+
+
+def test_float_bound_reads_the_proven_total(tmp_path, capsys):
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps({"error_bound_N": {"total": 0.0123456789}}))
+    assert float_bound.main([str(path)]) == 0
+    assert capsys.readouterr().out.strip() == "0.0123457"
+
+
+@pytest.mark.parametrize("doc", [{}, {"error_bound_N": {"total": -1}},
+                                 {"error_bound_N": {"total": "nan"}}])
+def test_float_bound_refuses_missing_or_bad_values(tmp_path, capsys, doc):
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps(doc))
+    assert float_bound.main([str(path)]) == 1
+    assert "summary.json" in capsys.readouterr().err
+
+
+def test_float_bound_names_a_missing_file(tmp_path, capsys):
+    assert float_bound.main([str(tmp_path / "nope.json")]) == 1
+    assert "nope.json" in capsys.readouterr().err

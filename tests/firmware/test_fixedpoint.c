@@ -1,0 +1,114 @@
+/* rshr / sat32 / clamp at every edge, and rshr against an exact 128-bit reference. */
+#include <stdint.h>
+
+#include "fixedpoint.h"
+#include "testing.h"
+
+/* floor((a + 2^(s-1)) / 2^s) in exact 128-bit arithmetic (GCC/Clang host only). */
+static int64_t reference_rshr(int64_t a, unsigned s)
+{
+    if (s == 0u) {
+        return a;
+    }
+    const __int128 num = (__int128)a + ((__int128)1 << (s - 1u));
+    const __int128 den = (__int128)1 << s;
+    __int128 q = num / den; /* C truncates towards zero: correct to the floor */
+    if (num % den != 0 && num < 0) {
+        q -= 1;
+    }
+    return (int64_t)q;
+}
+
+static void test_rshr_shift_zero_is_identity(void)
+{
+    CHECK_EQ(fixed_rshr(INT64_MIN, 0), INT64_MIN);
+    CHECK_EQ(fixed_rshr(INT64_MAX, 0), INT64_MAX);
+    CHECK_EQ(fixed_rshr(-7, 0), -7);
+}
+
+static void test_rshr_ties_go_up(void)
+{
+    CHECK_EQ(fixed_rshr(1, 1), 1);    /* 0.5 -> 1 */
+    CHECK_EQ(fixed_rshr(-1, 1), 0);   /* -0.5 -> 0 */
+    CHECK_EQ(fixed_rshr(3, 1), 2);    /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr(-3, 1), -1);  /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr(-5, 2), -1);  /* -1.25 -> -1 */
+    CHECK_EQ(fixed_rshr(-6, 2), -1);  /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr(-7, 2), -2);  /* -1.75 -> -2 */
+    CHECK_EQ(fixed_rshr(6, 2), 2);    /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr(5, 2), 1);    /* 1.25 -> 1 */
+}
+
+static void test_rshr_extremes(void)
+{
+    CHECK_EQ(fixed_rshr(INT64_MAX, 1), INT64_C(4611686018427387904)); /* 2^62: no overflow */
+    CHECK_EQ(fixed_rshr(INT64_MIN, 1), INT64_MIN / 2);
+    CHECK_EQ(fixed_rshr(INT64_MAX, 62), 2);
+    CHECK_EQ(fixed_rshr(INT64_MIN, 62), -2);
+    CHECK_EQ(fixed_rshr(INT64_MIN + 1, 62), -2);
+    CHECK_EQ(fixed_rshr(-(INT64_C(1) << 61), 62), 0);       /* -0.5 -> 0 */
+    CHECK_EQ(fixed_rshr(-(INT64_C(1) << 61) - 1, 62), -1);  /* just below -0.5 */
+    CHECK_EQ(fixed_rshr((INT64_C(1) << 61) - 1, 62), 0);
+    CHECK_EQ(fixed_rshr(INT64_C(1) << 61, 62), 1);
+    CHECK_EQ(fixed_rshr(12345, 63), fixed_rshr(12345, 62)); /* out-of-contract shift: 62 */
+}
+
+static void test_rshr_matches_exact_reference(void)
+{
+    uint64_t seed = 0x9E3779B97F4A7C15u;
+    for (unsigned i = 0; i < 200000u; ++i) {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        int64_t a = (int64_t)(seed >> (1u + i % 63u)); /* magnitudes from 2^62 down to 0 */
+        a = (i & 1u) ? -a - 1 : a;
+        const unsigned s = i % 63u;
+        if (fixed_rshr(a, (uint8_t)s) != reference_rshr(a, s)) {
+            testing_fail(__FILE__, __LINE__, "rshr(%lld, %u): got %lld, want %lld", (long long)a, s,
+                         (long long)fixed_rshr(a, (uint8_t)s), (long long)reference_rshr(a, s));
+            return;
+        }
+    }
+    for (unsigned s = 0; s <= 62u; ++s) {
+        const int64_t edges[] = {INT64_MIN, INT64_MIN + 1, -1, 0, 1, INT64_MAX - 1, INT64_MAX};
+        for (unsigned k = 0; k < sizeof edges / sizeof edges[0]; ++k) {
+            CHECK_EQ(fixed_rshr(edges[k], (uint8_t)s), reference_rshr(edges[k], s));
+        }
+    }
+}
+
+static void test_sat32_edges(void)
+{
+    CHECK_EQ(fixed_sat32(0), 0);
+    CHECK_EQ(fixed_sat32(INT32_MAX), INT32_MAX);
+    CHECK_EQ(fixed_sat32((int64_t)INT32_MAX + 1), INT32_MAX);
+    CHECK_EQ(fixed_sat32(INT32_MIN), INT32_MIN);
+    CHECK_EQ(fixed_sat32((int64_t)INT32_MIN - 1), INT32_MIN);
+    CHECK_EQ(fixed_sat32(INT64_MAX), INT32_MAX);
+    CHECK_EQ(fixed_sat32(INT64_MIN), INT32_MIN);
+    CHECK_EQ(fixed_sat32(-123456), -123456);
+}
+
+static void test_clamp_edges(void)
+{
+    CHECK_EQ(fixed_clamp(15000, 15000), 15000);
+    CHECK_EQ(fixed_clamp(15001, 15000), 15000);
+    CHECK_EQ(fixed_clamp(-15000, 15000), -15000);
+    CHECK_EQ(fixed_clamp(-15001, 15000), -15000);
+    CHECK_EQ(fixed_clamp(INT32_MIN, 15000), -15000);
+    CHECK_EQ(fixed_clamp(INT32_MAX, 15000), 15000);
+    CHECK_EQ(fixed_clamp(7, 0), 0);
+    CHECK_EQ(fixed_clamp(7, -5), 0);
+    CHECK_EQ(fixed_clamp(INT32_MIN, INT32_MAX), -INT32_MAX);
+    CHECK_EQ(fixed_clamp(-42, 100), -42);
+}
+
+void run_fixedpoint_tests(void)
+{
+    RUN(test_rshr_shift_zero_is_identity);
+    RUN(test_rshr_ties_go_up);
+    RUN(test_rshr_extremes);
+    RUN(test_rshr_matches_exact_reference);
+    RUN(test_sat32_edges);
+    RUN(test_clamp_edges);
+}

@@ -1,0 +1,195 @@
+"""Choosing the bus, the VM's guest script and the ECU process manager (no SocketCAN needed)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from hil import bus, ecu_process, vm
+from hil.bus import BusError, ProtocolError, load_protocol, resolve_bus
+from hil.ecu_process import EcuProcess, EcuProcessError
+
+
+def fake_net(tmp_path: Path, devices: dict[str, tuple[int, int]]) -> Path:
+    """A /sys/class/net look-alike: name -> (type, flags)."""
+    root = tmp_path / "net"
+    for name, (dev_type, flags) in devices.items():
+        (root / name).mkdir(parents=True)
+        (root / name / "type").write_text(f"{dev_type}\n")
+        (root / name / "flags").write_text(f"{flags:#x}\n")
+    return root
+
+
+def test_can_interfaces_reads_type_and_up_flag(tmp_path, monkeypatch):
+    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {
+        "eth0": (1, 0x1003), "vcan0": (280, 0xc1), "vcan1": (280, 0x80), "can0": (280, 0x1)}))
+    assert bus.can_interfaces() == {"can0": True, "vcan0": True, "vcan1": False}
+
+
+def test_auto_prefers_an_up_vcan(tmp_path, monkeypatch):
+    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {"can0": (280, 1), "vcan3": (280, 1)}))
+    assert resolve_bus("auto") == "vcan3"
+
+
+def test_named_interface_missing_or_down(tmp_path, monkeypatch):
+    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {"vcan1": (280, 0)}))
+    with pytest.raises(BusError, match=r"--bus vcan0: no CAN interface named 'vcan0'.*ip link add"):
+        resolve_bus("vcan0")
+    with pytest.raises(BusError, match="vcan1 is down"):
+        resolve_bus("vcan1")
+    with pytest.raises(BusError, match="empty"):
+        resolve_bus("")
+
+
+def test_auto_falls_back_to_vm_then_says_what_to_install(tmp_path, monkeypatch):
+    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {}))
+    monkeypatch.setattr(bus, "create_vcan", lambda name: "no vcan module")
+    monkeypatch.setattr(bus, "vm_problem", lambda: None)
+    assert resolve_bus("auto") == "vm"
+    monkeypatch.setattr(bus, "vm_problem", lambda: "qemu-system-x86_64 not found")
+    with pytest.raises(BusError, match=r"no vcan module.*qemu-system-x86_64 not found.*apt-get"):
+        resolve_bus("auto")
+    with pytest.raises(BusError, match="--bus vm: no VM"):
+        resolve_bus("vm")
+
+
+def test_protocol_check_names_the_missing_frame_and_signal(tmp_path):
+    dbc = (bus.DBC_PATH).read_text()
+    broken = tmp_path / "no_status.dbc"
+    broken.write_text(dbc.replace("768", "769"))
+    with pytest.raises(ProtocolError, match="EcuStatus must be id 0x300"):
+        load_protocol(broken)
+    renamed = tmp_path / "renamed.dbc"
+    renamed.write_text(dbc.replace("SG_ SensorCounterEcho ", "SG_ Echo "))
+    with pytest.raises(ProtocolError, match="ForceCmd has no signal SensorCounterEcho"):
+        load_protocol(renamed)
+    with pytest.raises(ProtocolError, match="cannot load"):
+        load_protocol(tmp_path / "absent.dbc")
+
+
+# ---- hil.vm ------------------------------------------------------------------------------------
+
+
+def test_newest_kernel_compares_release_numbers(tmp_path):
+    for name in ("vmlinuz-6.1.0-9-amd64", "vmlinuz-6.1.0-58-amd64", "vmlinuz-5.10.0-30-amd64"):
+        (tmp_path / name).write_text("")
+    assert vm.newest_kernel(tmp_path).name == "vmlinuz-6.1.0-58-amd64"
+    with pytest.raises(vm.VmUnavailable, match="apt-get install"):
+        vm.newest_kernel(tmp_path / "empty")
+
+
+def test_vm_problem_names_the_missing_tool(monkeypatch, tmp_path):
+    monkeypatch.setattr(vm, "VENV_BIN", tmp_path)
+    monkeypatch.setattr(vm.shutil, "which", lambda name: None)
+    assert "virtme-ng (vng) not found" in vm.vm_problem()
+    monkeypatch.setattr(vm.shutil, "which", lambda name: None if "qemu" in name else "/bin/x")
+    assert "qemu-system-x86_64 not found" in vm.vm_problem()
+
+
+@pytest.mark.parametrize(("argv", "want"), [
+    (["run", "--scenario", "bump"], ["run", "--scenario", "bump", "--bus", "vcan0"]),
+    (["run", "--bus", "auto", "--seed", "3"], ["run", "--seed", "3", "--bus", "vcan0"]),
+    (["demo", "--bus=vm"], ["demo", "--bus", "vcan0"]),
+])
+def test_with_bus(argv, want):
+    assert vm.with_bus(argv, "vcan0") == want
+
+
+def test_with_bus_needs_a_value():
+    with pytest.raises(ValueError, match="--bus needs a value"):
+        vm.with_bus(["run", "--bus"], "vcan0")
+
+
+def stub_tools(tmp_path: Path, ip_rc: int) -> dict[str, str]:
+    """modprobe and ip stand-ins (so the guest script runs on this host); ip exits ``ip_rc``."""
+    stubs = tmp_path / "bin"
+    stubs.mkdir()
+    for tool, rc in (("modprobe", 0), ("ip", ip_rc)):
+        (stubs / tool).write_text(f"#!/bin/sh\nexit {rc}\n")
+        (stubs / tool).chmod(0o755)
+    return {**os.environ, "PATH": f"{stubs}:{os.environ['PATH']}"}
+
+
+def test_guest_script_runs_the_command_and_records_its_exit_code(tmp_path):
+    rc_file = tmp_path / "rc"
+    script = tmp_path / "guest.sh"
+    script.write_text(vm._guest_script(["sh", "-c", 'test "$HIL_X" = "a b" && exit 7'], rc_file,
+                                       {"HIL_X": "a b"}))
+    done = subprocess.run(["sh", str(script)], env=stub_tools(tmp_path, 0), check=False)
+    assert done.returncode == 7 and rc_file.read_text().strip() == "7"
+
+
+def test_guest_script_fails_when_vcan_cannot_be_made(tmp_path):
+    rc_file = tmp_path / "rc"
+    script = tmp_path / "guest.sh"
+    script.write_text(vm._guest_script(["true"], rc_file, {}))
+    done = subprocess.run(["sh", str(script)], env=stub_tools(tmp_path, 2), check=False,
+                          capture_output=True, text=True)
+    assert done.returncode == vm.VCAN_SETUP_FAILED
+    assert rc_file.read_text().strip() == str(vm.VCAN_SETUP_FAILED)
+    assert "could not create vcan0" in done.stderr
+
+
+def test_run_in_vm_refuses_when_no_vm_is_possible(monkeypatch):
+    monkeypatch.setattr(vm, "vm_problem", lambda: "no qemu here; install it")
+    with pytest.raises(vm.VmUnavailable, match="no qemu here"):
+        vm.run_in_vm(["true"])
+
+
+# ---- hil.ecu_process ---------------------------------------------------------------------------
+
+
+def stand_in(tmp_path: Path, body: str) -> Path:
+    """An executable shell script standing in for the ECU binary (process handling only)."""
+    path = tmp_path / "ecu.sh"
+    path.write_text("#!/bin/sh\n" + body + "\n")
+    path.chmod(0o755)
+    return path
+
+
+def test_missing_binary_says_how_to_build_it(tmp_path):
+    with pytest.raises(EcuProcessError, match="make firmware"):
+        EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=tmp_path / "nope").start()
+
+
+def test_bad_mode_and_timeout_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="mode must be one of"):
+        EcuProcess("vcan0", log_path=tmp_path / "l", mode="fast")
+    with pytest.raises(ValueError, match="timeout_ms"):
+        EcuProcess("vcan0", log_path=tmp_path / "l", timeout_ms=0)
+
+
+def test_exit_at_start_reports_code_and_output(tmp_path, monkeypatch):
+    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: 0)
+    binary = stand_in(tmp_path, 'echo "suspension-ecu: interface $2 missing" >&2; exit 3')
+    with pytest.raises(EcuProcessError, match=r"(?s)exit code 3.*interface vcan9 missing"):
+        EcuProcess("vcan9", log_path=tmp_path / "ecu.log", binary=binary).start()
+
+
+def test_clean_and_unclean_stops(tmp_path, monkeypatch):
+    counts = iter([0, 0, 1])  # the stand-in "opens its socket" on the third look
+    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: next(counts, 1))
+    clean = stand_in(tmp_path, "trap 'exit 0' TERM; while :; do sleep 0.01; done")
+    ecu = EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=clean, timeout_ms=50)
+    with ecu:
+        assert ecu.running()
+        assert ecu.argv[1:] == ["--iface", "vcan0", "--mode", "triggered", "--timeout-ms", "50"]
+    assert ecu.returncode == 0
+    counts = iter([0, 1])
+    unclean = stand_in(tmp_path, "trap 'exit 4' TERM; while :; do sleep 0.01; done")
+    with pytest.raises(EcuProcessError, match="did not exit cleanly"):
+        with EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=unclean):
+            pass
+
+
+def test_death_during_the_run_is_reported(tmp_path, monkeypatch):
+    counts = iter([0, 1])
+    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: next(counts, 1))
+    short = stand_in(tmp_path, "sleep 0.2; exit 0")
+    with pytest.raises(EcuProcessError, match="died while the bench was running"):
+        with EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=short):
+            time.sleep(0.5)

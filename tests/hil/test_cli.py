@@ -1,0 +1,137 @@
+"""``python -m hil``: option errors (named, exit 2), in-process runs, demo, the VM hand-off."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil import cli
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run_cli(argv, capsys):
+    code = cli.main(argv)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["run"], "--scenario"),
+    (["run", "--scenario", "bump", "--controller", "pid"], "--controller"),
+    (["run", "--scenario", "bump", "--duration", "-1"], "--duration"),
+    (["run", "--scenario", "bump", "--duration", "abc"], "--duration"),
+    (["run", "--scenario", "bump", "--seed", "x"], "--seed"),
+    (["run", "--scenario", "bump", "--substeps", "0"], "--substeps"),
+    (["run", "--scenario", "bump", "--frobnicate"], "--frobnicate"),
+    (["fly"], "fly"),
+])
+def test_bad_syntax_exits_2_naming_the_option(argv, named, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    assert named in capsys.readouterr().err
+
+
+def test_bad_values_exit_2_naming_what(design_path, tmp_path, capsys):
+    base = ["run", "--design", str(design_path), "--out", str(tmp_path / "out")]
+    cases = [
+        (["--scenario", "class-z-30"], "--scenario: unknown 'class-z-30'"),
+        (["--scenario", "csv", "--speed", "3"], "--road-csv: required"),
+        (["--scenario", "bump", "--speed", "3"], "--road-csv/--speed: only for --scenario csv"),
+        (["--scenario", "bump", "--controller", "float", "--realtime"], "--realtime: only"),
+        (["--scenario", "bump", "--design", str(tmp_path / "none.json")],
+         "none.json: not found; make it with `make design-json"),
+        (["--scenario", "bump", "--vehicle", str(tmp_path / "none.toml")],
+         "none.toml: cannot read vehicle file"),
+    ]
+    for extra, message in cases:
+        code, _, err = run_cli(base + extra, capsys)
+        assert code == 2, extra
+        assert message in err, (extra, err)
+    assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_bad_csv_and_vehicle_name_line_and_field(design_path, tmp_path, capsys):
+    road = tmp_path / "road.csv"
+    road.write_text("distance_m,height_m\n0,0\n1,oops\n")
+    code, _, err = run_cli(["run", "--scenario", "csv", "--road-csv", str(road), "--speed", "5",
+                            "--controller", "float", "--design", str(design_path)], capsys)
+    assert code == 2 and "road.csv:3: column height_m: not a number: 'oops'" in err
+    text = (REPO / "codegen/vehicles/paper.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("sprung_mass_kg = 300.0", "sprung_mass_kg = -3.0"))
+    code, _, err = run_cli(["run", "--scenario", "bump", "--vehicle", str(bad)], capsys)
+    assert code == 2 and "[vehicle] sprung_mass_kg: must be > 0" in err
+
+
+def test_design_for_another_vehicle_is_refused(design_path, tmp_path, capsys):
+    doc = json.loads(design_path.read_text())
+    doc["vehicle_sha256"] = "0" * 64
+    other = tmp_path / "design.json"
+    other.write_text(json.dumps(doc))
+    code, _, err = run_cli(["run", "--scenario", "bump", "--controller", "c2", "--design",
+                            str(other)], capsys)
+    assert code == 2 and "vehicle_sha256: made from another vehicle file" in err
+
+
+def test_run_in_process_writes_results(design_path, tmp_path, capsys):
+    out = tmp_path / "fixed-run"
+    code, stdout, _ = run_cli(["run", "--scenario", "bump", "--controller", "fixed", "--design",
+                               str(design_path), "--duration", "0.5", "--out", str(out)], capsys)
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["controller"] == "fixed" and metrics["duration_s"] == pytest.approx(0.5)
+    assert "bump" in stdout and "fixed" in stdout and str(out / "metrics.json") in stdout
+    assert (out / "time.png").exists() and (out / "psd.png").exists()
+
+
+def test_default_output_layout():
+    assert cli.default_out("bump", "firmware") == cli.BUILD / "hil" / "bump"
+    assert cli.default_out("bump", "c2") == cli.BUILD / "hil" / "bump" / "c2"
+
+
+def test_demo_in_process_prints_the_comparison(design_path, monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(cli, "BUILD", tmp_path)
+    code, stdout, _ = run_cli(["demo", "--controllers", "float,c2,passive", "--design",
+                               str(design_path), "--duration", "0.5", "--no-plots"], capsys)
+    assert code == 0
+    rows = [line.split() for line in stdout.splitlines()]
+    table = {(r[0], r[1]): r for r in rows if len(r) > 2 and r[0] in cli.DEMO_SCENARIOS}
+    assert set(table) == {(s, c) for s in cli.DEMO_SCENARIOS for c in ("float", "c2", "passive")}
+    assert table[("bump", "passive")][-2] == "-"      # no improvement of passive over itself
+    assert table[("bump", "c2")][-2].endswith("%")
+    for scenario in cli.DEMO_SCENARIOS:
+        for controller in ("float", "c2", "passive"):
+            assert (tmp_path / "hil" / scenario / controller / "metrics.json").exists()
+
+
+def test_demo_rejects_unknown_controllers(capsys):
+    code, _, err = run_cli(["demo", "--controllers", "float,pid"], capsys)
+    assert code == 2 and "--controllers: unknown ['pid']" in err
+
+
+def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
+    """When the bus resolves to "vm" the whole command goes to hil.vm.reexec_in_vm unchanged."""
+    from hil import bus, vm
+
+    calls = []
+    monkeypatch.setattr(bus, "resolve_bus", lambda choice: "vm")
+    monkeypatch.setattr(vm, "reexec_in_vm", lambda argv: calls.append(argv) or 7)
+    argv = ["demo", "--design", str(design_path), "--duration", "0.5", "--bus", "auto"]
+    code, _, _ = run_cli(argv, capsys)
+    assert code == 7 and calls == [argv]
+
+
+def test_list_and_module_entry_point():
+    done = subprocess.run([sys.executable, "-m", "hil", "list"], cwd=REPO, capture_output=True,
+                          text=True, check=False, env={"PYTHONPATH": str(REPO)})
+    assert done.returncode == 0
+    names = done.stdout.split()
+    for required in ("class-b-30", "class-c-30", "class-b-accel", "class-c-accel", "bump",
+                     "speed-bump-1", "speed-bump-2", "speed-bump-3"):
+        assert required in names

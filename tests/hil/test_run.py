@@ -1,0 +1,200 @@
+"""Bench runs in-process: timing, the float reference, fixed point, outputs and the analytic RMS."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from codegen.iso8608 import road_coefficients
+from hil import scenarios
+from hil.controllers import NO_FRAMES
+from hil.plant import continuous_model
+from hil.run import OUTPUT_FILES, run_scenario, simulate
+from hil.sensors import SensorSet
+
+METRICS_KEYS = {"scenario", "controller", "duration_s", "dt_s", "rms", "peak", "constraints",
+                "frames", "reference"}
+SIGNAL_KEYS = {"body_acc", "susp_defl", "tire_defl", "tire_load", "force"}
+
+
+class ConstantForce:
+    """A controller that pushes with a fixed force and remembers what it was given."""
+
+    name = "constant"
+
+    def __init__(self, force: float) -> None:
+        self.force = force
+        self.seen: list[tuple[float, float]] = []
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        self.seen.append((susp_defl_m, body_acc_m_s2))
+        return self.force
+
+    def frames(self) -> dict:
+        return dict(NO_FRAMES)
+
+    def timing(self) -> dict | None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+class FailingLink(ConstantForce):
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        if len(self.seen) > 50:
+            raise RuntimeError("bus went away")
+        return super().step(susp_defl_m, body_acc_m_s2)
+
+
+def quiet_sensors(vehicle):
+    """Noise-free sensors (quantisation only), to see the timing exactly."""
+    s = SensorSet.from_vehicle(vehicle)
+    return SensorSet(*(type(m)(m.signal, m.scale, m.raw_min, m.raw_max, m.full_scale, 0.0)
+                       for m in (s.deflection, s.acceleration)))
+
+
+class AlternatingForce(ConstantForce):
+    """+F, −F, +F, ...: makes the force inside each accelerometer sample visible."""
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        super().step(susp_defl_m, body_acc_m_s2)
+        return self.force * (-1) ** (len(self.seen) + 1)
+
+
+def test_accelerometer_sees_the_previous_force(vehicle):
+    """acc_k = C1 x_k + u_{k−1}/ms, while the record at t_k has u_k acting: they differ by
+    (u_{k−1} − u_k)/ms, within half a count of quantisation."""
+    sc = scenarios.build("speed-bump-1", vehicle)
+    link = AlternatingForce(600.0)
+    _, _, [trace] = simulate(sc, vehicle, [link], duration=0.1, seed=0,
+                             sensors=quiet_sensors(vehicle))
+    assert link.seen[0] == (0.0, 0.0)  # u_{−1} = 0
+    assert trace.body_acc[0] == pytest.approx(600.0 / vehicle.ms)
+    u_prev = np.concatenate([[0.0], trace.force[:-1]])
+    np.testing.assert_allclose(trace.acc_reading - trace.body_acc,
+                               (u_prev - trace.force) / vehicle.ms, atol=0.001 + 1e-12)
+    np.testing.assert_array_equal(trace.acc_reading, [acc for _, acc in link.seen])
+
+
+def test_passive_rms_matches_the_stationary_covariance(vehicle, design):
+    """60 s of passive car on class B at 30 m/s against the Lyapunov solution of plant + Eq. 6."""
+    ac, bc = continuous_model(vehicle)
+    a1, b1 = road_coefficients("B", 30.0, vehicle.n0, vehicle.nc)
+    a = np.zeros((5, 5))
+    a[:4, :4] = ac
+    a[2, 4], a[4, 4] = a1, -a1           # ẋ3 = x4 − żr,  żr = −a1 zr + b1 W
+    b = np.array([[0.0], [0.0], [-b1], [0.0], [b1]])
+    cov = scipy.linalg.solve_continuous_lyapunov(a, -0.5 * b @ b.T)  # W: one-sided PSD 1
+    acc_row = np.append(ac[1], 0.0)
+    expected = {"body_acc": np.sqrt(acc_row @ cov @ acc_row), "susp_defl": np.sqrt(cov[0, 0]),
+                "tire_defl": np.sqrt(cov[2, 2])}
+    _, _, [trace] = simulate(scenarios.build("class-b-30", vehicle), vehicle,
+                             [design.link("passive")], duration=60.0, seed=1,
+                             sensors=SensorSet.from_vehicle(vehicle))
+    for key, value in expected.items():
+        # 60 s holds ~70 body-mode periods: seeds 0-3 land within 3.5 %
+        assert np.sqrt(np.mean(getattr(trace, key) ** 2)) == pytest.approx(value, rel=0.06), key
+
+
+def test_metrics_json_and_files(vehicle, design, tmp_path):
+    sc = scenarios.build("class-b-30", vehicle)
+    result = run_scenario(sc, design.link("c2"), vehicle, out_dir=tmp_path, duration=1.0, seed=3,
+                          reference=design.link("float"))
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert on_disk == result
+    assert METRICS_KEYS <= set(result)
+    assert set(result["rms"]) == SIGNAL_KEYS == set(result["peak"])
+    assert {"stroke_ok", "tire_load_ok", "force_ok"} <= set(result["constraints"])
+    assert result["frames"] == {"sent": 0, "received": 0, "lost": 0, "e2e_errors": 0}
+    assert result["scenario"] == "class-b-30" and result["controller"] == "c2"
+    assert result["duration_s"] == pytest.approx(1.0) and result["dt_s"] == vehicle.dt
+    assert result["reference"]["controller"] == "float"
+    for name in OUTPUT_FILES:
+        assert (tmp_path / name).stat().st_size > 0
+    trace = np.load(tmp_path / "trace.npz")
+    assert trace["t"].size == 1000
+    assert result["rms"]["tire_load"] == pytest.approx(np.sqrt(np.mean(trace["tire_load"] ** 2)))
+    np.testing.assert_allclose(trace["tire_load"], vehicle.kt * trace["tire_defl"])
+    assert result["reference"]["rms_body_acc"] == pytest.approx(
+        np.sqrt(np.mean(trace["ref_body_acc"] ** 2)))
+    assert result["reference"]["rel_err"] == pytest.approx(
+        abs(result["rms"]["body_acc"] / result["reference"]["rms_body_acc"] - 1))
+
+
+def test_reference_shares_road_and_noise(vehicle, design, tmp_path):
+    """The float design beside itself differs by exactly nothing: same road, same noise draws."""
+    sc = scenarios.build("class-c-accel", vehicle)
+    result = run_scenario(sc, design.link("float"), vehicle, out_dir=tmp_path, duration=1.0,
+                          seed=9, reference=design.link("float"), plots=False)
+    assert result["reference"]["rel_err"] == 0.0
+    alone = run_scenario(sc, design.link("float"), vehicle, out_dir=tmp_path / "alone",
+                         duration=1.0, seed=9, plots=False)
+    assert alone["rms"] == result["rms"] and alone["reference"]["rel_err"] == 0.0
+
+
+def test_fixed_point_tracks_the_float_design(vehicle, design, tmp_path):
+    result = run_scenario(scenarios.build("class-b-30", vehicle), design.link("fixed"), vehicle,
+                          out_dir=tmp_path, duration=2.0, seed=2, reference=design.link("float"),
+                          plots=False)
+    assert result["controller"] == "fixed"
+    # Measured 2e-6 with the test design's tables: the int32/int64 arithmetic is float-like.
+    assert result["reference"]["rel_err"] < 1e-4
+    other = run_scenario(scenarios.build("class-b-30", vehicle), design.link("c2"), vehicle,
+                         out_dir=tmp_path / "c2", duration=2.0, seed=2,
+                         reference=design.link("float"), plots=False)
+    assert other["reference"]["rel_err"] > 1e-3  # a different controller is told apart
+
+
+def test_seed_repeats_and_changes_a_run(vehicle, design, tmp_path):
+    sc = scenarios.build("speed-bump-2", vehicle)
+
+    def rms(seed, where):
+        return run_scenario(sc, design.link("c2"), vehicle, out_dir=tmp_path / where,
+                            duration=0.5, seed=seed, plots=False)["rms"]
+    assert rms(4, "a") == rms(4, "b")
+    assert rms(4, "a") != rms(5, "c")
+
+
+def test_failed_run_leaves_no_results(vehicle, design, tmp_path):
+    sc = scenarios.build("bump", vehicle)
+    run_scenario(sc, design.link("c2"), vehicle, out_dir=tmp_path, duration=0.2, plots=False)
+    assert (tmp_path / "metrics.json").exists()
+    with pytest.raises(RuntimeError, match="bus went away"):
+        run_scenario(sc, FailingLink(0.0), vehicle, out_dir=tmp_path, duration=0.2)
+    assert not any((tmp_path / name).exists() for name in OUTPUT_FILES)
+
+
+def test_bump_constraints_judged_on_peaks(vehicle, design, tmp_path):
+    result = run_scenario(scenarios.build("speed-bump-3", vehicle), design.link("passive"),
+                          vehicle, out_dir=tmp_path, plots=False)
+    assert result["constraints"]["judged_on"] == "peak"
+    # 0.15 m arc at 40 km/h: the passive wheel is thrown off the ground (|kt Δ| > static load)
+    assert result["peak"]["tire_load"] > vehicle.static_load
+    assert result["constraints"]["tire_load_ok"] is False
+    assert result["rms"]["force"] == 0.0
+
+
+def test_bad_duration_is_named(vehicle, design, tmp_path):
+    with pytest.raises(ValueError, match="--duration"):
+        run_scenario(scenarios.build("bump", vehicle), design.link("c2"), vehicle,
+                     out_dir=tmp_path, duration=1e-5)
+
+
+def test_codegen_fixed_tables_track_their_float_design(vehicle, tmp_path):
+    """The real design (build/codegen/design.json, made by `make design-json` before test-hil):
+    its fixed-point tables against its float C1 on the two acceptance scenarios."""
+    from hil.controllers import DEFAULT_DESIGN, DesignError, load_design
+
+    try:
+        real = load_design(vehicle, DEFAULT_DESIGN)
+    except DesignError as exc:
+        pytest.skip(f"no current codegen design: {exc}")
+    for name in ("class-b-30", "bump"):
+        result = run_scenario(scenarios.build(name, vehicle), real.link("fixed"), vehicle,
+                              out_dir=tmp_path / name, duration=3.0, seed=0,
+                              reference=real.link("float"), plots=False)
+        assert result["reference"]["rel_err"] < 1e-3, name
