@@ -34,6 +34,7 @@ $(VENV_STAMP): requirements.txt
 include codegen/codegen.mk
 include firmware/firmware.mk
 include hil/hil.mk
+include hil/sim.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 demo: $(VENV_STAMP) regen firmware design-json
@@ -46,7 +47,7 @@ test: lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
 
 # Each part writes build/bench/<part>.json; results.json is their union, keyed by part.
-bench: $(VENV_STAMP) bench-codegen bench-firmware bench-cross bench-hil
+bench: $(VENV_STAMP) bench-codegen bench-firmware bench-cross bench-hil bench-sim
 	$(PY) -c 'import json, pathlib; d = pathlib.Path("$(BUILD)/bench"); \
 	parts = {p.stem: json.loads(p.read_text()) for p in sorted(d.glob("*.json")) if p.name != "results.json"}; \
 	(d / "results.json").write_text(json.dumps(parts, indent=2, sort_keys=True) + "\n"); print(json.dumps(parts, indent=2))'

@@ -70,12 +70,19 @@ def lyapunov_rms(A: np.ndarray, B: np.ndarray, C: np.ndarray, label: str) -> np.
     """
     if spectral_abscissa(A) >= 0:
         raise ValueError(f"{label}: closed loop is unstable")
-    Q = B @ B.T
-    P = scipy.linalg.solve_continuous_lyapunov(A, -Q)
-    residual = np.linalg.norm(A @ P + P @ A.T + Q) / (2 * np.linalg.norm(A @ P) + np.linalg.norm(Q))
+    # Solved in diagonally balanced coordinates ξ = T ξ̃: the loops mix 0.1 rad/s and 700 rad/s
+    # modes and metres with newtons, which costs the unbalanced solve about four digits.
+    _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    Ab = A * (1.0 / scale)[:, None] * scale[None, :]
+    Bb, Cb = B / scale[:, None], C * scale[None, :]
+    Q = Bb @ Bb.T
+    P = scipy.linalg.solve_continuous_lyapunov(Ab, -Q)
+    # backward-error normalisation ‖AP + PAᵀ + Q‖ / (2‖A‖‖P‖ + ‖Q‖), as for Bartels–Stewart
+    residual = np.linalg.norm(Ab @ P + P @ Ab.T + Q) / (
+        2 * np.linalg.norm(Ab) * np.linalg.norm(P) + np.linalg.norm(Q))
     if not residual <= LYAPUNOV_RESIDUAL_TOL:
         raise ValueError(f"{label}: Lyapunov residual {residual:.1e} too large")
-    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C), 0.0))
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Cb, P, Cb), 0.0))
 
 
 def _white_noise_loop(plant: Plant, ctrl: ObserverController) -> ClosedLoop:

@@ -12,8 +12,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import control
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from codegen.analysis import (
     Scenarios,
@@ -24,12 +24,13 @@ from codegen.analysis import (
 )
 from codegen.c2 import WK_PARAMETERS, comfort_weight
 from codegen.hinf import (
-    GeneralisedPlant,
     SynthesisError,
     central_controller,
+    closed_loop_norm,
     gamma_optimal,
     slicot_gamma_opt,
 )
+from codegen.lqg import lqg_bound
 from codegen.model import Plant, quarter_car
 from codegen.observer import ObserverController
 from codegen.vehicle import Vehicle
@@ -106,28 +107,6 @@ def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceF
     return synthesise
 
 
-def _weighted_norm(gp: GeneralisedPlant, ctrl: ObserverController) -> float:
-    """H∞ norm of the weighted closed loop w → z (SLICOT AB13DD via python-control)."""
-    A = np.block([[gp.A, gp.B2 @ ctrl.C], [ctrl.By @ gp.C2, ctrl.A + ctrl.Bu @ ctrl.C]])
-    B = np.vstack([gp.B1, ctrl.By @ gp.D21])
-    C = np.hstack([gp.C1, gp.D12 @ ctrl.C])
-    if spectral_abscissa(A) >= 0:
-        raise SynthesisError(f"{ctrl.name}: weighted closed loop is unstable")
-    return float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), "inf"))
-
-
-def _slicot_check(gp: GeneralisedPlant) -> dict:
-    """SLICOT's γ_opt and the closed-loop norm its own controller reaches."""
-    gamma, Ak, Bk, Ck = slicot_gamma_opt(gp)
-    A = np.block([[gp.A, gp.B2 @ Ck], [Bk @ gp.C2, Ak]])
-    B = np.vstack([gp.B1, Bk @ gp.D21])
-    C = np.hstack([gp.C1, gp.D12 @ Ck])
-    stable = spectral_abscissa(A) < 0
-    norm = (float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), "inf"))
-            if stable else math.inf)
-    return {"slycot_gamma_opt": gamma, "slycot_closed_loop_norm": norm}
-
-
 def paper_gain_check(plant: Plant) -> dict:
     """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?"""
     out = {}
@@ -143,7 +122,8 @@ def _fastest_pole_hz(ctrl: ObserverController) -> float:
 
 def _search_json(result: SearchResult) -> dict:
     best = result.best
-    return {"weights": best.weights, "backoff": best.backoff, **best.info,
+    return {"method": "grid + pattern search (codegen.weight_search)", "weights": best.weights,
+            "backoff": best.backoff, **best.info,
             "active_constraint": result.active_constraint, "active_ratio": result.active_ratio,
             "candidates": len(result.table)}
 
@@ -156,12 +136,19 @@ def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> Des
     SynthesisError
         A design has no weight choice meeting every limit, or a cross-check fails.
     """
+    # Thousands of 5–20-state solves: multi-threaded BLAS only adds hand-over cost, and on a
+    # loaded 2-core machine its spinning threads made a 14×14 triangular solve 300× slower.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _design_all(vehicle, progress)
+
+
+def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResult:
     d = vehicle.design
     plant = quarter_car(vehicle, vehicle.design_class, vehicle.design_speed)
     scenarios = _scenarios(vehicle)
     settings = SearchSettings(weight_min=d["weight_min"], weight_max=d["weight_max"],
                               min_step_decades=d["search_min_step_decades"],
-                              max_evaluations=d["max_evaluations"], starts=d["search_starts"])
+                              max_evaluations=d["max_evaluations"])
     backoffs = tuple(d["gamma_backoffs"])
     rel_tol = d["gamma_rel_tol"]
     wk = comfort_weight()
@@ -169,39 +156,56 @@ def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> Des
     def assess_on_plant(ctrl: ObserverController, with_bump: bool):
         return assess(plant, ctrl, vehicle, scenarios, with_bump)
 
+    lqg_description = ("H2/LQG output feedback on the same sensors and noise: the best RMS body "
+                       "acceleration of any linear controller under the random-road limits")
+    progress("design lqg: Lagrange-dual bound on the random-road limits")
+    bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
+    lqg_check = assess_on_plant(bound.controller, True)
     specs = {
         "c1": (backoffs, None, "H-infinity output feedback on [zs-zu, body acc], central "
                                "controller (DGKF), z2 weights chosen for the limits"),
         "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
                              "z2 weights chosen for the limits"),
-        "lqg": (None, None, "H2/LQG output feedback on the same sensors and noise, "
-                            "z2 weights chosen for the limits"),
     }
+    if lqg_check.worst[1] > 1.0:
+        progress(f"  lqg bound breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f}): "
+                 "searching LQG weights for every limit instead")
+        specs["lqg"] = (None, None, lqg_description + " (weights searched: bump limits active)")
     results: dict[str, SearchResult] = {}
     for name, (levels, filt, description) in specs.items():
         progress(f"design {name}: searching z2 weights"
                  + (" and gamma back-off" if levels else ""))
         synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
-        results[name] = search(name, synth, assess_on_plant, levels, settings, progress)
+        results[name] = search(name, synth, assess_on_plant, levels, settings, progress,
+                               extra_starts=(bound.weights,))
 
     controllers = {name: r.best.controller for name, r in results.items()}
+    searches = {k: _search_json(r) for k, r in results.items()}
+    if "lqg" not in results:
+        controllers["lqg"] = bound.controller
+        searches["lqg"] = {"method": "Lagrange dual (codegen.lqg)", "weights": bound.weights,
+                           "backoff": None, "multipliers": bound.multipliers,
+                           "duality_gap": bound.duality_gap,
+                           "active_constraint": lqg_check.worst[0],
+                           "active_ratio": lqg_check.worst[1], "candidates": bound.iterations}
     c1 = results["c1"].best
     gp_c1 = weighted_plant(plant, c1.weights)
     checks: dict[str, object] = {
-        "c1_weighted_closed_loop_norm": _weighted_norm(gp_c1, c1.controller),
+        "c1_weighted_closed_loop_norm": closed_loop_norm(
+            gp_c1, c1.controller.A + c1.controller.Bu @ c1.controller.C, c1.controller.By,
+            c1.controller.C),
         "paper_gain": paper_gain_check(plant),
         "controller_fastest_pole_hz": {k: _fastest_pole_hz(c) for k, c in controllers.items()},
         "controller_spectral_abscissa": {k: c.spectral_abscissa()
                                          for k, c in controllers.items()},
         "c2_weight": {"name": wk.name, **WK_PARAMETERS},
+        "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc,
     }
     if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):
         raise SynthesisError(f"c1: closed-loop norm {checks['c1_weighted_closed_loop_norm']:.6g} "
                              f"exceeds gamma {c1.info['gamma']:.6g}")
-    try:
-        checks |= _slicot_check(gp_c1)
-    except (ImportError, ValueError, ArithmeticError) as exc:
-        checks["slycot_error"] = str(exc)
+    slycot_gamma = slicot_gamma_opt(gp_c1, rel_tol)
+    checks["slycot_vs_ours_rel_diff"] = slycot_gamma / c1.info["gamma_opt"] - 1.0
     all_ctrls = {"passive": passive_controller(), **controllers}
     metrics = {}
     for name, ctrl in all_ctrls.items():
@@ -215,8 +219,8 @@ def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> Des
     result = DesignResult(
         vehicle=vehicle, plant=plant, controllers=controllers,
         gamma_opt=c1.info["gamma_opt"], gamma_used=c1.info["gamma"],
-        slycot_gamma_opt=checks.get("slycot_gamma_opt"), weights=weights, search_table=table,
-        linear_metrics=metrics, searches={k: _search_json(r) for k, r in results.items()},
+        slycot_gamma_opt=slycot_gamma, weights=weights, search_table=table,
+        linear_metrics=metrics, searches=searches,
         checks=checks)
     progress(format_table(result))
     return result

@@ -267,10 +267,14 @@ def _sigma_max(ss: StateSpace, w: float) -> float:
 def rms_per_output(ss: StateSpace) -> np.ndarray:
     """Stationary RMS of z for unit-intensity white noise w (discrete: ZOH-held, variance 1/T).
 
-    Continuous: Ac P + P Acᵀ + B Bᵀ = 0; discrete: P = A P Aᵀ + B Bᵀ/T; rms = √diag(C P Cᵀ + D Dᵀ/T)
-    (the continuous D must be 0 for a finite RMS). Lyapunov residuals are checked.
+    Continuous: A P + P Aᵀ + B Bᵀ = 0; discrete: P = A P Aᵀ + B Bᵀ/T; rms = √diag(C P Cᵀ + D Dᵀ/T)
+    (the continuous D must be 0 for a finite RMS). The states are first balanced by a diagonal
+    similarity (the loop mixes metres and newtons); the normwise backward error of the Lyapunov
+    solution is checked.
     """
-    a, b, c, d = ss.A, ss.B, ss.C, ss.D
+    _, (scale, _perm) = scipy.linalg.matrix_balance(ss.A, permute=False, separate=True)
+    a = ss.A * scale[None, :] / scale[:, None]
+    b, c, d = ss.B / scale[:, None], ss.C * scale[None, :], ss.D
     if ss.dt:
         q = b @ b.T / ss.dt
         p = scipy.linalg.solve_discrete_lyapunov(a, q)
@@ -281,6 +285,8 @@ def rms_per_output(ss: StateSpace) -> np.ndarray:
         p = scipy.linalg.solve_continuous_lyapunov(a, -q)
         res = a @ p + p @ a.T + q
         var = np.diag(c @ p @ c.T) + np.where(np.any(d != 0, axis=1), np.inf, 0.0)
-    if np.max(np.abs(res)) > 1e-9 * max(np.max(np.abs(p)), np.max(np.abs(q))):
-        raise DiscretizationError("RMS: Lyapunov residual too large")
+    norm_a = np.linalg.norm(a)
+    size = (norm_a ** 2 if ss.dt else 2 * norm_a) * np.linalg.norm(p) + np.linalg.norm(q)
+    if not np.linalg.norm(res) <= 1e-10 * size:
+        raise DiscretizationError(f"RMS: Lyapunov backward error {np.linalg.norm(res) / size:.3g}")
     return np.sqrt(np.maximum(var, 0.0))

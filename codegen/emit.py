@@ -173,15 +173,19 @@ def _is_ours(path: Path) -> bool:
 
 
 def write(out_dir: Path, files: dict[str, str]) -> list[str]:
-    """Replace the generated files (temp + rename each); remove ones no longer generated."""
+    """Replace the files whose content changed (temp + rename each, after all temps are written);
+    remove generated files no longer produced. Returns the :func:`stale` report it acted on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     changed = stale(out_dir, files)
     temps = []
     try:
         for name, text in files.items():
+            final = out_dir / name
+            if final.exists() and final.read_text(encoding="utf-8") == text:
+                continue
             tmp = out_dir / f".{name}.tmp"
             tmp.write_text(text, encoding="utf-8")
-            temps.append((tmp, out_dir / name))
+            temps.append((tmp, final))
     except OSError:
         for tmp, _ in temps:
             tmp.unlink(missing_ok=True)

@@ -75,7 +75,7 @@ class FixedTables:
     force_limit_raw: int
     input_scale: tuple[float, ...]
     force_scale: float
-    state_scale: tuple[float, ...] = ()
+    state_scale: tuple[float, ...] = field(default=(), compare=False)
     bounds: Bounds | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:

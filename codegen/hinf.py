@@ -227,17 +227,35 @@ def central_controller(gp: GeneralisedPlant, gamma: float, name: str, descriptio
     return ctrl, pair
 
 
-def slicot_gamma_opt(gp: GeneralisedPlant) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """γ_opt estimated by SLICOT SB10AD (bisection, ``job=1``), as an independent cross-check.
+def closed_loop_norm(gp: GeneralisedPlant, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray
+                     ) -> float:
+    """‖T_zw‖∞ of the plant with ``u = Ck xk``, ``xk' = Ak xk + Bk y'`` (inf if unstable).
 
-    SB10AD is fed an equivalent, better-scaled problem: ``u`` and ``y'`` scaled so that
-    ``D12ᵀD12 = I`` and ``D21D21ᵀ = I``, and the states balanced (scipy ``matrix_balance``) —
-    none of which changes the achievable γ. Unscaled, on the quarter car, SB10AD's X-Riccati
-    reciprocal condition is ~1e-14 and it returns a γ its own controller does not achieve.
-    Returns γ and the controller ``(Ak, Bk, Ck)`` (``u = Ck xk``, ``xk' = Ak xk + Bk y'``) in the
-    original coordinates, for checking its closed loop.
+    The norm is SLICOT AB13DD's (via python-control), independent of the Riccati test here.
     """
-    from slycot import sb10ad  # optional at import time: only this cross-check needs it
+    import control  # only the cross-checks need python-control
+
+    A = np.block([[gp.A, gp.B2 @ Ck], [Bk @ gp.C2, Ak]])
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        return math.inf
+    B = np.vstack([gp.B1, Bk @ gp.D21])
+    C = np.hstack([gp.C1, gp.D12 @ Ck])
+    return float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), "inf"))
+
+
+def slicot_gamma_opt(gp: GeneralisedPlant, rel_tol: float = 1e-4) -> float:
+    """γ_opt from SLICOT SB10AD, as an independent cross-check of :func:`gamma_optimal`.
+
+    SB10AD's own γ iteration (``job`` 1–3, what ``control.hinfsyn`` runs) is not trusted here: on
+    the quarter car its X-Riccati reciprocal condition is ~1e-14 and it returns a γ that its own
+    controller misses by orders of magnitude. So γ is bisected here with SB10AD in ``job=4``
+    (the γ-suboptimal controller at a given γ) and a γ counts as achieved only when SB10AD
+    returns a controller whose closed loop is stable with ‖T_zw‖∞ ≤ γ (AB13DD). SB10AD is fed
+    the equivalent problem with ``D12ᵀD12 = I``, ``D21D21ᵀ = I`` and balanced states, none of
+    which changes the achievable γ.
+    """
+    from slycot import sb10ad  # only this cross-check needs slycot
+    from slycot.exceptions import SlycotError
 
     su = np.linalg.inv(scipy.linalg.sqrtm(gp.R).real)
     sy = np.linalg.inv(scipy.linalg.sqrtm(gp.Rt).real)
@@ -245,11 +263,35 @@ def slicot_gamma_opt(gp: GeneralisedPlant) -> tuple[float, np.ndarray, np.ndarra
     T, Ti = np.diag(scale), np.diag(1.0 / scale)
     n, nw, nu = gp.A.shape[0], gp.B1.shape[1], gp.B2.shape[1]
     nz, ny = gp.C1.shape[0], gp.C2.shape[0]
+    A = Ti @ gp.A @ T
     B = np.hstack([Ti @ gp.B1, Ti @ gp.B2 @ su])
     C = np.vstack([gp.C1 @ T, sy @ gp.C2 @ T])
     D = np.block([[np.zeros((nz, nw)), gp.D12 @ su], [sy @ gp.D21, np.zeros((ny, nu))]])
-    gamma, Ak, Bk, Ck, Dk = sb10ad(n, nw + nu, nz + ny, nu, ny, 1e6, Ti @ gp.A @ T, B, C, D,
-                                   job=1)[:5]
-    if np.any(np.abs(Dk) > 1e-12 * max(1.0, float(np.abs(Ck).max()))):
-        raise SynthesisError("SB10AD returned a controller with feed-through (D22 = 0 expected)")
-    return float(gamma), Ak, Bk @ sy, su @ Ck
+
+    def achieved(gamma: float) -> bool:
+        try:
+            _, Ak, Bk, Ck, Dk = sb10ad(n, nw + nu, nz + ny, nu, ny, gamma, A, B, C, D, job=4)[:5]
+        except (SlycotError, ValueError):
+            return False
+        if np.any(Dk != 0):
+            return False
+        # back to the original coordinates: u = su Ck xk, xk' = Ak xk + Bk sy y'
+        return closed_loop_norm(gp, Ak, Bk @ sy, su @ Ck) <= gamma
+
+    hi = 1.0
+    while not achieved(hi):
+        hi *= 2.0
+        if hi > 1e30:
+            raise SynthesisError("slicot_gamma_opt: SB10AD achieves no gamma below 1e30")
+    lo = hi / 2.0
+    while achieved(lo):
+        hi, lo = lo, lo / 2.0
+        if lo < 1e-30:
+            raise SynthesisError("slicot_gamma_opt: SB10AD achieves every gamma down to 1e-30")
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        if achieved(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi

@@ -165,7 +165,7 @@ def quantize(dc: DiscreteController, input_scale, force_scale: float, force_limi
     w_raw = np.array([input_limit_raw] * ny + [force_limit_raw], float)
     g_si = np.hstack([dc.B * np.asarray(input_scale)[None, :], dc.E * force_scale])
     beta = l1_rows(dc.A, g_si, w_raw).rows
-    if np.any(beta <= 0):
+    if np.any(beta <= 1e-6 * np.max(beta)):  # (the tail bound is added to every row)
         raise QuantizationError(f"{dc.name}: a state is never excited (controller not minimal)")
     state_exp = [math.ceil(math.log2(b)) - STATE_TARGET_BITS for b in beta]
     a, g, c, h = _scaled(dc, input_scale, force_scale, state_exp)

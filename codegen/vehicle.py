@@ -66,9 +66,8 @@ DESIGN_FIELDS: tuple[Field, ...] = (
     Field("design", "bump_step_s", 0.0, 0.01, default=1e-3),
     Field("design", "weight_min", 0.0, 1.0, default=0.01),
     Field("design", "weight_max", 1.0, 1e6, default=100.0),
-    Field("design", "search_min_step_decades", 0.0, 1.0, default=0.125),
+    Field("design", "search_min_step_decades", 0.0, 1.0, default=0.25),
     Field("design", "max_evaluations", 64.0, 10000.0, default=200.0),
-    Field("design", "search_starts", 1.0, 10.0, low_inclusive=True, default=2.0),
 )
 DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
 LIST_FIELDS = {("design", "gamma_backoffs")}
@@ -201,10 +200,10 @@ def _check_unknown_keys(path: Path, doc: dict[str, Any]) -> None:
 def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
     """Validated [design] settings with defaults filled in (keys as in the file)."""
     out: dict[str, Any] = {f.key: _number(path, doc, f) for f in DESIGN_FIELDS}
-    for key in ("max_evaluations", "search_starts"):
-        if not out[key].is_integer():
-            raise _fail(path, f"[design] {key}", "must be an integer", out[key])
-        out[key] = int(out[key])
+    if not out["max_evaluations"].is_integer():
+        raise _fail(path, "[design] max_evaluations", "must be an integer",
+                    out["max_evaluations"])
+    out["max_evaluations"] = int(out["max_evaluations"])
     crossing = out["bump_length_m"] / out["bump_speed_m_per_s"]
     if out["bump_duration_s"] <= crossing:
         raise _fail(path, "[design] bump_duration_s",

@@ -1,14 +1,15 @@
 """Constraint-aware choice of the z2 weights (and the γ back-off): minimise the random-road RMS
 body acceleration subject to every limit of the design scenarios.
 
-    minimise   RMS(z̈s)                over  log10 ρ ∈ [log10 ρ_min, log10 ρ_max]³,  β ∈ backoffs
-    subject to rms_multiple · RMS(q) ≤ limit(q),  peak_bump(q) ≤ limit(q),  q ∈ {stroke, load, force}
+    minimise   RMS(z̈s)     over  log10 ρ ∈ [log10 ρ_min, log10 ρ_max]³,  β ∈ backoffs
+    subject to rms_multiple · RMS(q) ≤ limit(q),  peak_bump(q) ≤ limit(q),
+               q ∈ {stroke, tyre load, force}
                the controller's own dynamics A Hurwitz
 
-Method: a 4×4×4 grid of weight decades 0.01 … 10 (at the middle back-off), then a feasible-point
-pattern search (Hooke & Jeeves style) from each of the best few feasible grid points that lie in
-separate valleys (two decades apart): from the incumbent, try ± one step in each log
-weight, the six trades (one weight up a step, another down) that let it slide along an active
+Method: a 4×4×4 grid of weight decades 0.01 … 10 (at the middle back-off), then feasible-point
+pattern searches (Hooke & Jeeves style) from the extra starts given, the best feasible grid point
+and the best one in another valley: from the incumbent, try ± one step in each log weight, the six
+trades (one weight up a step, another down) that let it slide along an active
 limit, and ± one place in the back-off list; move to the best feasible improvement, halve the
 weight step when nothing improves, stop below ``min_step`` decades. Deterministic: no random
 numbers, ties broken by evaluation order. Every candidate tried is kept, with the reason it was
@@ -30,6 +31,7 @@ from codegen.weights import WEIGHT_NAMES
 # Start grid, in log10(weight): 0.01 is "practically off"; above 10 a weight makes the design
 # approach the passive car, which the pattern search can still reach if it pays.
 START_DECADES = (-2.0, -1.0, 0.0, 1.0)
+GRID_STARTS = 2
 # synthesise(weights, backoff) -> (controller, info such as gamma_opt / gamma); backoff None: H2.
 Synthesise = Callable[[dict[str, float], float | None], tuple[ObserverController, dict]]
 # assess(controller, with_bump) -> Assessment
@@ -44,7 +46,6 @@ class SearchSettings:
     weight_max: float
     min_step_decades: float
     max_evaluations: int
-    starts: int
 
 
 @dataclass
@@ -87,8 +88,9 @@ class SearchResult:
 
 
 def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[float, ...] | None,
-           settings: SearchSettings, progress: Callable[[str], None]) -> SearchResult:
-    """Run the search for one design (``backoffs`` None: γ = ∞, i.e. the LQG design).
+           settings: SearchSettings, progress: Callable[[str], None],
+           extra_starts: tuple[dict[str, float], ...] = ()) -> SearchResult:
+    """Run the search for one design (``backoffs`` None: γ = ∞, i.e. an LQG design).
 
     Raises
     ------
@@ -107,40 +109,44 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
         """Synthesise and assess; the bump is simulated only when the candidate could replace
         the incumbent (every RMS-feasible one when there is none)."""
         key = (*(round(p, 9) for p in point), level)
-        if key in cache:
-            return cache[key]
-        weights = {k: 10.0 ** p for k, p in zip(WEIGHT_NAMES, point, strict=True)}
-        cand = Candidate(len(table), weights, levels[level], {}, None, None, False, "")
-        try:
-            ctrl, cand.info = synthesise(weights, levels[level])
-        except (Infeasible, SynthesisError, ValueError) as exc:
-            cand.verdict = f"rejected: synthesis failed ({exc})"
+        cand = cache.get(key)
+        if cand is None:
+            weights = {k: 10.0 ** p for k, p in zip(WEIGHT_NAMES, point, strict=True)}
+            cand = Candidate(len(table), weights, levels[level], {}, None, None, False, "")
+            try:
+                ctrl, cand.info = synthesise(weights, levels[level])
+            except (Infeasible, SynthesisError, ValueError) as exc:
+                cand.verdict = f"rejected: synthesis failed ({exc})"
+            else:
+                cand.controller = ctrl
+                abscissa = ctrl.spectral_abscissa()
+                cand.assessment = assess(ctrl, False)
+                worst, ratio = cand.assessment.worst
+                if abscissa >= 0:
+                    cand.verdict = f"rejected: controller A not Hurwitz (max Re {abscissa:.3g})"
+                elif ratio > 1.0:
+                    cand.verdict = f"rejected: {worst} at {ratio:.3f} x limit"
+            cache[key] = cand
+            table.append(cand)
+            fresh = True
         else:
-            cand.controller = ctrl
-            abscissa = ctrl.spectral_abscissa()
-            cand.assessment = assess(ctrl, False)
-            worst, ratio = cand.assessment.worst
-            if abscissa >= 0:
-                cand.verdict = f"rejected: controller A not Hurwitz (max Re {abscissa:.3g})"
-            elif ratio > 1.0:
-                cand.verdict = f"rejected: {worst} at {ratio:.3f} x limit"
-            elif incumbent is not None and cand.objective >= incumbent.objective:
+            fresh = False
+        undecided = cand.controller is not None and not cand.verdict.startswith("rejected")
+        if undecided and not cand.feasible:
+            if incumbent is not None and cand.objective >= incumbent.objective:
                 cand.verdict = (f"not kept: RMS {cand.objective:.4f} >= incumbent #"
                                 f"{incumbent.index} {incumbent.objective:.4f}")
             else:
-                cand.assessment = assess(ctrl, True)
+                cand.assessment = assess(cand.controller, True)
                 worst, ratio = cand.assessment.worst
-                if ratio > 1.0:
-                    cand.verdict = f"rejected: {worst} at {ratio:.3f} x limit"
-                else:
-                    cand.feasible = True
-                    cand.verdict = f"feasible (tightest {worst} at {ratio:.3f} x limit)"
-        cache[key] = cand
-        table.append(cand)
-        progress(f"  {name} #{cand.index:3d} "
-                 + " ".join(f"{k}={v:8.3g}" for k, v in weights.items())
-                 + (f" backoff={levels[level]:.3f}" if levels[level] is not None else "")
-                 + f"  rms={cand.objective:7.4f}  {cand.verdict}")
+                cand.feasible = ratio <= 1.0
+                cand.verdict = (f"feasible (tightest {worst} at {ratio:.3f} x limit)"
+                                if cand.feasible else f"rejected: {worst} at {ratio:.3f} x limit")
+        if fresh:
+            progress(f"  {name} #{cand.index:3d} "
+                     + " ".join(f"{k}={v:8.3g}" for k, v in cand.weights.items())
+                     + (f" backoff={levels[level]:.3f}" if levels[level] is not None else "")
+                     + f"  rms={cand.objective:7.4f}  {cand.verdict}")
         return cand
 
     def log_point(cand: Candidate) -> tuple[float, ...]:
@@ -175,16 +181,27 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
                   if least else "")
         raise SynthesisError(f"{name}: no weight choice on the start grid meets every limit"
                              f"{detail}")
-    # Starts: the best feasible grid points at least two decades apart (separate valleys).
-    starts: list[Candidate] = []
-    for cand in feasible:
-        if len(starts) < settings.starts and all(
-                max(abs(a - b) for a, b in zip(log_point(cand), log_point(s), strict=True)) >= 2
-                for s in starts):
-            starts.append(cand)
-    for cand in starts:
-        cand.verdict += "; search start"
-    ends = [pattern_search(s) for s in starts]
+    # Starts: the given extra points (design_all passes the LQG bound's weights, at the largest
+    # back-off, where the H∞ central controller comes closest to it), the best feasible grid
+    # point, then the best feasible grid point more than a decade from every point the searches
+    # so far visited (another valley).
+    ends = []
+    for weights in extra_starts:
+        point = tuple(clip(math.log10(max(weights[k], settings.weight_min))) for k in WEIGHT_NAMES)
+        cand = evaluate(point, len(levels) - 1, None)
+        if cand.feasible:
+            cand.verdict += "; search start"
+            ends.append(pattern_search(cand))
+    visited: list[tuple[float, ...]] = []
+    for _ in range(GRID_STARTS):
+        far = [c for c in feasible if all(
+            max(abs(a - b) for a, b in zip(log_point(c), v, strict=True)) > 1.0 for v in visited)]
+        if not far:
+            break
+        far[0].verdict += "; search start"
+        first_new = len(table)
+        ends.append(pattern_search(far[0]))
+        visited += [log_point(c) for c in table[first_new:]] + [log_point(far[0])]
     best = min(ends, key=lambda c: (c.objective, c.index))
     worst, ratio = best.assessment.worst
     best.verdict = f"CHOSEN: lowest RMS body acceleration; active constraint {worst} ({ratio:.3f})"

@@ -47,12 +47,17 @@ class StateSpaceFilter:
 
 
 def weighted_plant(plant: Plant, weights: dict[str, float],
-                   body_acc_filter: StateSpaceFilter | None = None) -> GeneralisedPlant:
-    """Generalised plant for weights ``{"stroke", "tire_load", "force"}`` (all > 0)."""
+                   body_acc_filter: StateSpaceFilter | None = None,
+                   allow_zero: bool = False) -> GeneralisedPlant:
+    """Generalised plant for weights ``{"stroke", "tire_load", "force"}`` (> 0, or ≥ 0 with
+    ``allow_zero``: a zero weight drops that output from the cost)."""
     for key in WEIGHT_NAMES:
         value = weights.get(key)
-        if value is None or not np.isfinite(value) or not value > 0:
-            raise ValueError(f"weighted_plant: weight {key!r} must be finite and > 0, got {value!r}")
+        ok = value is not None and np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+        if not ok:
+            rule = ">= 0" if allow_zero else "> 0"
+            raise ValueError(f"weighted_plant: weight {key!r} must be finite and {rule}, "
+                             f"got {value!r}")
     scale = np.array([weights[k] for k in WEIGHT_NAMES])
     Cz2, Dz2 = plant.Cz[1:] * scale[:, None], plant.Dzu[1:] * scale[:, None]
     if body_acc_filter is None:

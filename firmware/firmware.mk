@@ -41,6 +41,10 @@ define fw_link
 	@rm -f $(1).codec.o
 endef
 
+# Generated files are committed; a missing one means codegen has not been run.
+$(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR):
+	@echo "firmware: $@ is missing; run \`make regen\` (python -m codegen writes it)" >&2; exit 1
+
 $(FW_OUT)/suspension-ecu: $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_LINUX_SRC) $(FW_LINUX_HDR) \
                           $(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR)
 	$(call fw_link,$@,-O2,$(FW_CORE_SRC) $(FW_LINUX_SRC) $(FW_GEN_SRC))
@@ -70,22 +74,31 @@ $(FW_OUT)/bench/fw-bench: tests/firmware/bench_main.c tests/firmware/mock_hal.c 
                           $(FW_CODEC_SRC) $(FW_GEN_HDR)
 	$(call fw_link,$@,-O2 -g,tests/firmware/bench_main.c tests/firmware/mock_hal.c tests/firmware/frames.c $(FW_CORE_SRC) $(FW_GEN_SRC))
 
-# Instructions per control step on the host (callgrind), merged with the golden-run errors.
-bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests golden design-json $(VENV_STAMP)
+# Call graphs with frame sizes of the core and the codec as built for the executable (-O2).
+FW_STACK_DIR = $(FW_OUT)/bench/stack
+$(FW_STACK_DIR)/.done: $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_CODEC_SRC) $(FW_GEN_HDR)
+	@rm -rf $(FW_STACK_DIR) && mkdir -p $(FW_STACK_DIR)
+	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) -O2 -fcallgraph-info=su $(FW_CODEC_FLAGS) \
+	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) -c $(abspath $(FW_CODEC_SRC))
+	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) -O2 -fcallgraph-info=su \
+	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) -c $(abspath $(FW_CORE_SRC))
+	@touch $@
+
+# Instructions per control step on the host (callgrind), worst-case stack, golden-run errors.
+bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests $(FW_STACK_DIR)/.done golden \
+                design-json $(VENV_STAMP)
 	@mkdir -p $(BUILD)/bench
 	bound=$(FW_FLOAT_BOUND_N) && \
 	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
 	    $(FW_GOLDEN_CSVS) > $(FW_OUT)/bench/tests.log
 	valgrind --tool=callgrind --callgrind-out-file=$(FW_OUT)/bench/callgrind.out \
 	    $(FW_OUT)/bench/fw-bench $(FW_OUT)/bench/meta.json 2> $(FW_OUT)/bench/valgrind.log
-	$(PY) tests/firmware/callgrind_report.py --callgrind $(FW_OUT)/bench/callgrind.out \
+	$(PY) tests/firmware/bench_report.py --callgrind $(FW_OUT)/bench/callgrind.out \
 	    --meta $(FW_OUT)/bench/meta.json --golden $(FW_OUT)/golden.json \
-	    --out $(BUILD)/bench/firmware.json
+	    --callgraph $(FW_STACK_DIR)/*.ci --out $(BUILD)/bench/firmware.json
 
 # The executable over a real bus with can-utils (host vcan, else a VM; ~1 min under TCG).
 test-firmware-vcan: $(FW_OUT)/suspension-ecu $(VENV_STAMP)
 	$(PY) -m hil.vm -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
-
-bench-parts: bench-firmware
 
 -include firmware/ports/cortex-m4/cortex-m4.mk

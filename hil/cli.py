@@ -1,7 +1,8 @@
 """``python -m hil``: bench runs (``run``), the demo comparison (``demo``), scenario ``list``.
 
-Exit codes: 0 done, 1 a run failed (bus, firmware, the demo's 1 % check), 2 bad options or input
-files (the message names the option, field or file line).
+Exit codes: 0 done, 1 a run failed (bus, firmware, a diverging loop), 2 bad options or input files
+(the message names the option, field or file line), 3 the demo's runs completed but the firmware
+missed the 1 % agreement with the float design.
 
 Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
 ``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other.
@@ -20,7 +21,8 @@ from codegen.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
 from hil import scenarios
 from hil.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
 from hil.road import RoadError
-from hil.run import progress_bar, run_scenario
+from hil.run import RunError, add_plots, progress_bar, run_scenario, sample_count
+from hil.scenarios import Scenario
 from hil.sensors import SensorError, SensorSet
 
 BUILD = Path(__file__).resolve().parent.parent / "build"
@@ -28,6 +30,7 @@ DEMO_SCENARIOS = ("class-b-30", "bump")
 DEMO_CONTROLLERS = ("firmware", "c2", "passive")
 # Issue #4: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
 REL_ERR_LIMIT = 0.01
+CHECK_FAILED = 3  # exit code of a demo whose runs completed but missed REL_ERR_LIMIT
 PROGRESS_MIN_STEPS = 5000
 
 
@@ -128,7 +131,10 @@ def _bus_modules():
 
 
 def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None, int | None]:
-    """(iface, None) to run here, or (None, exit code) when the command was re-run in the VM."""
+    """(iface, None) to run here, or (None, exit code) when the command was re-run in the VM.
+
+    The guest skips the plots (matplotlib is slow under emulation); the caller draws them here.
+    """
     if not needs_bus:
         if args.realtime:
             raise UsageError("--realtime: only with the firmware controller (the bus link paces)")
@@ -136,8 +142,33 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
     bus, vm = _bus_modules()
     iface = bus.resolve_bus(args.bus)
     if iface == "vm":
-        return None, vm.reexec_in_vm(list(argv))  # it sets --bus vcan0 for the guest
+        guest_argv = [*argv, "--no-plots"] if not args.no_plots else list(argv)
+        return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
     return iface, None
+
+
+def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scenario, str, Path]],
+              sensors: SensorSet) -> tuple[list[dict], int | None]:
+    """Run (scenario, controller, out_dir) jobs here, or all of them in one VM.
+
+    Returns (metrics of each job, None), or ([], exit code of the VM run) after drawing that run's
+    plots on the host.
+    """
+    for sc, _, _ in jobs:  # before a VM boots or an ECU starts
+        sample_count(args.duration or sc.duration, vehicle.dt)
+    iface, code = _resolve_bus(args, any(c == "firmware" for _, c, _ in jobs), argv)
+    if code is None:
+        return [_one_run(args, vehicle, design, sc, c, iface, out, sensors)
+                for sc, c, out in jobs], None
+    if code in (0, CHECK_FAILED) and not args.no_plots:
+        _print_plots([add_plots(out, vehicle) for _, _, out in jobs])
+    return [], code
+
+
+def _print_plots(results: list[dict]) -> None:
+    paths = [p for r in results for p in r.get("plots", [])]
+    if paths:
+        print("\nplots:\n" + "\n".join(f"  {p}" for p in paths))
 
 
 def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
@@ -172,14 +203,14 @@ def cmd_run(args, argv: Sequence[str]) -> int:
     vehicle, design = _load(args)
     scenario = scenarios.build(args.scenario, vehicle, road_csv=args.road_csv, speed=args.speed)
     sensors = SensorSet.from_vehicle(vehicle, args.defl_bias, args.acc_bias)
-    iface, code = _resolve_bus(args, args.controller == "firmware", argv)
+    out_dir = args.out or default_out(scenario.name, args.controller)
+    results, code = _run_jobs(args, argv, vehicle, design, [(scenario, args.controller, out_dir)],
+                              sensors)
     if code is not None:
         return code
-    out_dir = args.out or default_out(scenario.name, args.controller)
-    result = _one_run(args, vehicle, design, scenario, args.controller, iface, out_dir, sensors)
-    print(format_table([result]))
-    print(f"results: {out_dir}/metrics.json" + (", plots: " + ", ".join(result["plots"])
-                                                 if result.get("plots") else ""))
+    print(format_table(results))
+    print(f"results: {out_dir}/metrics.json")
+    _print_plots(results)
     return 0
 
 
@@ -190,29 +221,22 @@ def cmd_demo(args, argv: Sequence[str]) -> int:
         raise UsageError(f"--controllers: unknown {bad or controllers!r}; choose from "
                          f"{', '.join(ALL_CONTROLLERS)}")
     vehicle, design = _load(args)
-    built = [scenarios.build(name, vehicle) for name in DEMO_SCENARIOS]
-    iface, code = _resolve_bus(args, "firmware" in controllers, argv)
+    jobs = [(sc, c, default_out(sc.name, c))
+            for sc in (scenarios.build(name, vehicle) for name in DEMO_SCENARIOS)
+            for c in controllers]
+    results, code = _run_jobs(args, argv, vehicle, design, jobs, SensorSet.from_vehicle(vehicle))
     if code is not None:
         return code
-    sensors = SensorSet.from_vehicle(vehicle)
-    results = []
-    for scenario in built:
-        for controller in controllers:
-            out_dir = default_out(scenario.name, controller)
-            results.append(_one_run(args, vehicle, design, scenario, controller, iface, out_dir,
-                                    sensors))
     print(format_table(results))
-    print("\nplots:")
-    for r in results:
-        for p in r.get("plots", []):
-            print(f"  {p}")
+    print(f"results: {BUILD / 'hil'}/<scenario>/[<controller>/]metrics.json")
+    _print_plots(results)
     failed = [r for r in results if r["controller"] == "firmware" and r["reference"]
               and not r["reference"]["rel_err"] <= REL_ERR_LIMIT]
     for r in failed:
         print(f"FAIL: {r['scenario']}: firmware differs from the float design by "
               f"{100 * r['reference']['rel_err']:.3f} % (limit {100 * REL_ERR_LIMIT:g} %)",
               file=sys.stderr)
-    return 1 if failed else 0
+    return CHECK_FAILED if failed else 0
 
 
 def format_table(results: list[dict]) -> str:
@@ -257,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
     try:
         return sub(args, argv)
-    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError) as exc:
+    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError) as exc:
         print(f"python -m hil {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (RuntimeError, OSError, ArithmeticError) as exc:

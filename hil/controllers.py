@@ -127,9 +127,15 @@ class FixedLink:
         self.controller = FixedController(tables)
 
     def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
-        defl_raw = round(susp_defl_m / self.input_scale[0])
-        acc_raw = round(body_acc_m_s2 / self.input_scale[1])
-        return self.controller.step(defl_raw, acc_raw) * self.force_scale
+        raw = []
+        for i, value in enumerate((susp_defl_m, body_acc_m_s2)):
+            counts = value / self.input_scale[i]
+            if abs(counts - round(counts)) > 1e-6:  # readings are whole DBC counts
+                raise DesignError(f"fixed.input_scale[{i}] = {self.input_scale[i]!r}: the sensor "
+                                  f"reading {value!r} is not a whole number of its counts "
+                                  "(tables made for another DBC scaling?)")
+            raw.append(round(counts))
+        return self.controller.step(*raw) * self.force_scale
 
     def frames(self) -> dict:
         return dict(NO_FRAMES)

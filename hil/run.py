@@ -20,7 +20,7 @@ import math
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,10 @@ from hil.sensors import SensorSet
 
 OUTPUT_FILES = ("metrics.json", "time.png", "psd.png", "trace.npz")
 Progress = Callable[[int, int], None]
+
+
+class RunError(ValueError):
+    """Run settings that cannot be simulated; the message names the option."""
 
 
 @dataclass
@@ -62,7 +66,7 @@ class _Loop:
         self.sensors = sensors
         self.kt = vehicle.kt
         self.u_prev = 0.0
-        self.rec = np.zeros((7, n))
+        self.rec = np.zeros((len(fields(Trace)), n))
 
     def step(self, k: int, noise: np.ndarray, road: np.ndarray) -> None:
         x = self.plant.x
@@ -79,6 +83,16 @@ class _Loop:
         return Trace(*self.rec)
 
 
+def sample_count(duration: float, dt: float) -> int:
+    """Sample periods in ``duration`` (nearest whole number); RunError unless at least one."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise RunError(f"--duration: must be > 0 s, got {duration!r}")
+    n = int(round(duration / dt))
+    if n < 1:
+        raise RunError(f"--duration: {duration!r} s is shorter than one sample period ({dt} s)")
+    return n
+
+
 def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], *,
              duration: float, seed: int, sensors: SensorSet, substeps: int = 1,
              progress: Progress | None = None) -> tuple[np.ndarray, np.ndarray, list[Trace]]:
@@ -93,12 +107,8 @@ def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], 
     traces : list of Trace
         One per link, in order.
     """
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"--duration: must be > 0 s, got {duration!r}")
     dt = vehicle.dt
-    n = int(round(duration / dt))
-    if n < 1:
-        raise ValueError(f"--duration: {duration!r} s is shorter than one sample period ({dt} s)")
+    n = sample_count(duration, dt)
     fine_t = np.arange(n * substeps + 1) * (dt / substeps)
     road = scenario.road.sample(fine_t, seed)
     noise = sensors.noise(n, seed)
@@ -148,8 +158,9 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     vehicle : Vehicle
         Plant parameters and sensor settings.
     out_dir : path
-        Receives metrics.json, trace.npz and (``plots``) time.png, psd.png. Old copies are removed
-        first, and each file is written whole, so a failed run leaves none of them behind.
+        Receives metrics.json, trace.npz and (``plots``, :func:`add_plots`) time.png, psd.png.
+        Old copies are removed first, and each file is written whole, so a failed run leaves none
+        of them behind.
     duration : float, optional
         Seconds of simulated time (default: the scenario's).
     seed : int
@@ -165,12 +176,13 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     dict
         The metrics.json content.
     """
+    duration = scenario.duration if duration is None else duration
+    sample_count(duration, vehicle.dt)  # bad settings fail before anything is touched
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in OUTPUT_FILES:
         (out_dir / name).unlink(missing_ok=True)
     sensors = sensors or SensorSet.from_vehicle(vehicle)
-    duration = scenario.duration if duration is None else duration
     links = [link] if reference is None else [link, reference]
     t, zr, traces = simulate(scenario, vehicle, links, duration=duration, seed=seed,
                              sensors=sensors, substeps=substeps, progress=progress)
@@ -213,13 +225,34 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     if ref_trace is not None:
         arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
     _write_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
-    if plots:
-        from hil.plots import write_plots  # matplotlib only when plotting
+    _write_metrics(out_dir, result)
+    return add_plots(out_dir, vehicle) if plots else result
 
-        paths = write_plots(out_dir, t, zr, main, ref_trace, vehicle, scenario.title, link.name)
-        result["plots"] = [str(p) for p in paths]
+
+def _write_metrics(out_dir: Path, result: dict) -> None:
     _write_atomic(out_dir / "metrics.json",
                   (json.dumps(result, indent=2, allow_nan=False) + "\n").encode())
+
+
+def add_plots(out_dir: str | Path, vehicle: Vehicle) -> dict:
+    """Draw time.png and psd.png from a finished run's trace.npz; list them in its metrics.json.
+
+    A run made inside the VM is plotted here on the host afterwards, where matplotlib is fast.
+    Returns the updated metrics.
+    """
+    from hil.plots import write_plots  # matplotlib only when plotting
+
+    out_dir = Path(out_dir)
+    result = json.loads((out_dir / "metrics.json").read_text(encoding="utf-8"))
+    names = [f.name for f in fields(Trace)]
+    with np.load(out_dir / "trace.npz") as npz:
+        arrays = dict(npz)
+    run = Trace(*(arrays[k] for k in names))
+    ref = Trace(*(arrays[f"ref_{k}"] for k in names)) if f"ref_{names[0]}" in arrays else None
+    paths = write_plots(out_dir, arrays["t"], arrays["zr"], run, ref, vehicle, result["title"],
+                        result["controller"])
+    result["plots"] = [str(p) for p in paths]
+    _write_metrics(out_dir, result)
     return result
 
 

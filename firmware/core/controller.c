@@ -71,8 +71,10 @@ void ctrl_reset(ctrl_state_t *s)
     }
 }
 
-/* sum_j coef[j] * x[j] + sum_j coef[nx + j] * y[j]: int32 x int32 products into an int64
- * accumulator; ctrl_tables_valid() has proved that it cannot overflow for |y| <= 2^15. */
+/* sum_j coef[j] * x[j] + sum_j coef[nx + j] * y[j]. Q formats: coef[j] carries the row's 2^shift
+ * (Q(31-shift).shift), x, y are integers, so the sum is Q(63-shift).shift. Width: int32 x int32
+ * products (< 2^62 each) into an int64 accumulator, no saturation: ctrl_tables_valid() has proved
+ * the l1 bound below 2^63 for |x| <= 2^31, |y| <= 2^15. */
 static int64_t dot_state_input(const int32_t *coef, const int32_t *x, unsigned nx, const int32_t *y,
                                unsigned ny)
 {
@@ -86,9 +88,11 @@ static int64_t dot_state_input(const int32_t *coef, const int32_t *x, unsigned n
     return acc;
 }
 
-/* Q formats: x, y, u are integers in the units of the tables (y and u raw DBC counts); every
- * coefficient carries its own scale 2^shift, removed by rshr (round to nearest, ties up). Sums are
- * int64, results saturate at int32 (sat32) and the force at +-force_limit_raw. */
+/* Q formats: y (raw sensor counts) and u (raw force counts, 0.1 N) are Q15.0 values held in int32;
+ * each state x_i is an int32 whose scale codegen chose (summary.json); every coefficient row is
+ * Q(31-shift).shift. Each sum is an int64 Q(63-shift).shift accumulator, brought back to integers
+ * by rshr (round to nearest, ties up), saturated to int32 (sat32), and the force then saturated
+ * at +-force_limit_raw. */
 int32_t ctrl_step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
 {
     const unsigned nx = t->nx;

@@ -71,8 +71,18 @@ static bool take_sensor_frame(ecu_t *ecu, const hal_can_frame_t *frame)
         in_range = suspension_sensor_frame_susp_defl_is_in_range(msg.susp_defl) &&
                    suspension_sensor_frame_body_acc_is_in_range(msg.body_acc);
     }
-    if (status == E2E_OK_SOME_LOST && ecu->config.run_mode == ECU_TRIGGERED) {
-        sup_on_lost(&ecu->sup, ecu->rx.lost); /* periodic mode counts the empty periods instead */
+    /* Triggered mode: counter slots in the gap that arrived with a wrong CRC were steps already
+     * (rejected); only the rest never arrived. Periodic mode counts the empty periods instead. */
+    if (status == E2E_OK_SOME_LOST && ecu->config.run_mode == ECU_TRIGGERED &&
+        ecu->rx.lost > ecu->crc_errors_in_gap) {
+        sup_on_lost(&ecu->sup, (uint8_t)(ecu->rx.lost - ecu->crc_errors_in_gap));
+    }
+    if (status == E2E_WRONG_CRC) {
+        if (ecu->crc_errors_in_gap < UINT8_MAX) {
+            ++ecu->crc_errors_in_gap;
+        }
+    } else {
+        ecu->crc_errors_in_gap = 0; /* the receiver's reference counter moved */
     }
     const bool accepted = sup_on_frame(&ecu->sup, status, in_range);
     if (accepted) {
@@ -147,6 +157,7 @@ bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *confi
     }
     ecu->force_raw = 0;
     ecu->echo_counter = 0;
+    ecu->crc_errors_in_gap = 0;
     ecu->steps_to_status = ECU_STATUS_PERIOD;
     ecu->last_frame_us = hal_time_us();
     ecu->last_tick_us = ecu->last_frame_us;

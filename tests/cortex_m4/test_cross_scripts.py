@@ -4,6 +4,8 @@ QEMU command lines must refuse arguments the target cannot split."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -93,3 +95,142 @@ def test_qemu_command_refuses_unsplittable_arguments():
 def test_missing_qemu_names_the_packages():
     with pytest.raises(qemu_run.QemuError, match="apt-get install qemu-system-arm"):
         qemu_run.find_qemu("qemu-system-arm-does-not-exist")
+
+
+FAKE_QEMU = """#!{python}
+# Stands in for qemu-system-arm: reads the semihosting arguments like the target does.
+import os, sys
+config = sys.argv[sys.argv.index("-semihosting-config") + 1]
+args = [part[4:] for part in config.split(",") if part.startswith("arg=")]
+if args[0] == "target-checks":
+    print("ok   startup\\n2 passed, 0 failed")
+    sys.exit(0)
+with open(args[1], "w") as out:
+    for golden in args[2:]:
+        out.write(f"# {{golden}}\\n0 {{os.environ.get('FAKE_FORCE', '7')}} T P\\n")
+print("1 passed, 0 failed")
+"""
+
+FAKE_HOST = """#!/bin/sh
+out=$1; shift
+: > "$out"
+for golden in "$@"; do printf '# %s\\n0 7 T P\\n' "$golden" >> "$out"; done
+echo "1 passed, 0 failed"
+"""
+
+
+@pytest.fixture()
+def fakes(tmp_path):
+    qemu = tmp_path / "fake-qemu"
+    qemu.write_text(FAKE_QEMU.format(python=sys.executable))
+    host = tmp_path / "fake-host"
+    host.write_text(FAKE_HOST)
+    for exe in (qemu, host):
+        exe.chmod(0o755)
+    golden = tmp_path / "golden"
+    golden.mkdir()
+    (golden / "a.csv").write_text("defl_raw,acc_raw,force_raw,force_float_N\n1,2,7,0.7\n")
+    elf = tmp_path / "image.elf"
+    elf.write_bytes(b"")
+    return ["--qemu", str(qemu), "--timeout", "30", "--target", str(elf), "--host", str(host),
+            "--target-checks", str(elf), "--out", str(tmp_path / "out"),
+            "--golden-dir", str(golden)]
+
+
+def test_main_counts_every_check(fakes, capsys):
+    assert cross_test.main(fakes) == 0
+    # 2 target checks + 1 harness check + host exit + one comparison
+    assert capsys.readouterr().out.splitlines()[-1] == "5 passed, 0 failed"
+
+
+def test_main_fails_on_a_target_difference(fakes, capsys, monkeypatch):
+    monkeypatch.setenv("FAKE_FORCE", "8")
+    assert cross_test.main(fakes) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "row 0" in out
+    assert out.splitlines()[-1] == "4 passed, 1 failed"
+
+
+def test_main_without_golden_files_is_a_usage_error(fakes, tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    args = fakes[:-1] + [str(empty)]
+    assert cross_test.main(args) == 2
+
+
+def test_float_instructions_found_only_in_vfp_lines():
+    listing = ("08000100 <ctrl_step>:\n"
+               " 8000100:\te92d 4ff0 \tstmdb\tsp!, {r4, r5, r6, r7, r8, r9, sl, fp, lr}\n"
+               " 8000104:\tfb83 0105 \tsmull\tr0, r1, r3, r5\n"
+               " 8000108:\tee27 7a87 \tvmul.f32\ts14, s15, s14\n"
+               " 800010c:\ted2d 8b02 \tvpush\t{d8}\n")
+    found = cross_test.float_instructions(listing)
+    assert len(found) == 2 and "vmul.f32" in found[0] and "vpush" in found[1]
+
+
+# ---- the C harness itself (host build and QEMU build), given by `make cross-test` ----------------
+
+def harness_runners():
+    """(id, run(args) -> (status, console)) for each harness build named in the environment."""
+    runners = []
+    host = os.environ.get("M4_HOST_HARNESS")
+    if host:
+        def run_host(args):
+            done = subprocess.run([host, *args], capture_output=True, text=True, check=False)
+            return done.returncode, done.stdout + done.stderr
+        runners.append(pytest.param(run_host, id="host"))
+    target = os.environ.get("M4_TARGET_HARNESS")
+    if target:
+        def run_target(args):
+            result = qemu_run.run_qemu(qemu_run.find_qemu("qemu-system-arm"), target,
+                                       ["cross-harness", *args], 60.0)
+            return result.returncode, result.stdout + result.stderr
+        runners.append(pytest.param(run_target, id="qemu"))
+    if not runners:
+        runners.append(pytest.param(None, id="unset", marks=pytest.mark.skip(
+            reason="M4_HOST_HARNESS / M4_TARGET_HARNESS not set (make cross-test sets them)")))
+    return runners
+
+
+HEADER = "defl_raw,acc_raw,force_raw,force_float_N\n"
+
+
+@pytest.mark.parametrize("run", harness_runners())
+@pytest.mark.parametrize(("content", "status", "message"), [
+    ("defl,acc,force\n1,2,3\n", 2, "1: header must start with defl_raw,acc_raw,force_raw"),
+    (HEADER + "0,0,0,0\n40000,0,0,0\n", 2, "bad.csv:3: defl_raw is not an int16"),
+    (HEADER + "1,x,0,0\n", 2, "bad.csv:2: acc_raw is not an int16"),
+    (HEADER + "1,2\n", 2, "bad.csv:2: force_raw is not an int32"),
+    (HEADER, 2, "bad.csv: no data rows"),
+    (HEADER + "0,0,1,0.1\n", 1, "FAIL"),     # zero input gives zero force, not 1
+])
+def test_harness_rejects_bad_golden_files(run, tmp_path, content, status, message):
+    golden = tmp_path / "bad.csv"
+    golden.write_text(content)
+    code, console = run([str(tmp_path / "out.txt"), str(golden)])
+    assert code == status, console
+    assert message in console
+
+
+@pytest.mark.parametrize("run", harness_runners())
+def test_harness_names_missing_files(run, tmp_path):
+    code, console = run([str(tmp_path / "out.txt"), str(tmp_path / "absent.csv")])
+    assert code == 2 and "cannot open golden file" in console and "absent.csv" in console
+    code, console = run([str(tmp_path / "no" / "out.txt"), str(tmp_path / "absent.csv")])
+    assert code == 2 and "cannot create output file" in console
+
+
+@pytest.mark.parametrize("run", harness_runners())
+def test_harness_leaves_no_output_after_bad_input(run, tmp_path):
+    good = tmp_path / "good.csv"
+    good.write_text(HEADER + "0,0,0,0\n")
+    bad = tmp_path / "bad.csv"
+    bad.write_text(HEADER + "0,0,0,0\n1,2\n")
+    out = tmp_path / "out.txt"
+    code, console = run([str(out), str(good), str(bad)])
+    assert code == 2 and "bad.csv:3" in console
+    assert not out.exists()
+    code, _ = run([str(out), str(good)])
+    assert code == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == f"# {good}" and lines[1].startswith("0 0 T 200#") and len(lines) == 2

@@ -18,7 +18,7 @@ def _load(name: str):
     return module
 
 
-callgrind_report = _load("callgrind_report")
+bench_report = _load("bench_report")
 float_bound = _load("float_bound")
 
 # Two call sites of ctrl_step (one from main, one from ecu_on_frame), compressed names reused.
@@ -47,7 +47,7 @@ calls=2 0
 
 
 def test_inclusive_costs_sum_every_call_site():
-    costs = callgrind_report.inclusive_costs(PROFILE)
+    costs = bench_report.inclusive_costs(PROFILE)
     assert costs["ctrl_step"] == (5, 2000)
     assert costs["ecu_on_frame"] == (2, 3000)
     assert "main" not in costs  # never called
@@ -55,9 +55,44 @@ def test_inclusive_costs_sum_every_call_site():
 
 def test_inclusive_costs_reject_other_profiles():
     with pytest.raises(ValueError, match="events: Ir"):
-        callgrind_report.inclusive_costs("events: Dr\n")
+        bench_report.inclusive_costs("events: Dr\n")
     with pytest.raises(ValueError, match=r"\(7\)"):
-        callgrind_report.inclusive_costs("events: Ir\ncfn=(7)\ncalls=1 0\n0 5\n")
+        bench_report.inclusive_costs("events: Ir\ncfn=(7)\ncalls=1 0\n0 5\n")
+
+
+def _node(title: str, size: int | None = None, kind: str = "static") -> str:
+    label = f"{title}\\nfile.c:1:1" + (f"\\n{size} bytes ({kind})" if size is not None else "")
+    return f'node: {{ title: "{title}" label: "{label}" }}\n'
+
+
+def _edge(a: str, b: str) -> str:
+    return f'edge: {{ sourcename: "{a}" targetname: "{b}" label: "x" }}\n'
+
+
+GRAPH = [
+    _node("a.c:ecu_on_frame", 32) + _node("a.c:run_period", 80) + _node("hal_can_send")
+    + _edge("a.c:ecu_on_frame", "a.c:run_period") + _edge("a.c:ecu_on_frame", "small")
+    + _edge("a.c:run_period", "hal_can_send") + _edge("a.c:run_period", "ctrl_step"),
+    _node("b.c:ctrl_step", 240) + _node("b.c:small", 8),
+]
+
+
+def test_worst_stack_follows_the_deepest_chain():
+    frames, edges = bench_report.call_graph(GRAPH)
+    assert bench_report.worst_stack("ecu_on_frame", frames, edges) == (
+        352, ["ecu_on_frame", "run_period", "ctrl_step"])
+    assert bench_report.worst_stack("small", frames, edges) == (8, ["small"])
+
+
+def test_worst_stack_refuses_unknown_dynamic_and_recursive():
+    frames, edges = bench_report.call_graph(GRAPH + [_edge("b.c:small", "memcpy")])
+    with pytest.raises(ValueError, match="memcpy"):
+        bench_report.worst_stack("ecu_on_frame", frames, edges)
+    with pytest.raises(ValueError, match="dynamic"):
+        bench_report.call_graph([_node("c.c:f", 16, "dynamic,bounded")])
+    frames, edges = bench_report.call_graph(GRAPH + [_edge("b.c:ctrl_step", "a.c:run_period")])
+    with pytest.raises(ValueError, match="recursion"):
+        bench_report.worst_stack("ecu_on_frame", frames, edges)
 
 
 def test_report_needs_every_function(tmp_path):
@@ -65,16 +100,20 @@ def test_report_needs_every_function(tmp_path):
     (tmp_path / "meta.json").write_text(json.dumps({"nx": 2, "ny": 2}))
     (tmp_path / "golden.json").write_text(json.dumps(
         {"float_bound_N": 1.0, "runs": [], "max_float_error_N": 0.5}))
+    graph = GRAPH[0] + GRAPH[1] + _node("a.c:ecu_on_tick", 16) + _node("a.c:ecu_on_idle", 16)
+    (tmp_path / "core.ci").write_text(graph)
     args = ["--callgrind", str(tmp_path / "cg.out"), "--meta", str(tmp_path / "meta.json"),
-            "--golden", str(tmp_path / "golden.json"), "--out", str(tmp_path / "fw.json")]
-    assert callgrind_report.main(args) == 1  # ecu_on_tick missing
+            "--golden", str(tmp_path / "golden.json"), "--callgraph", str(tmp_path / "core.ci"),
+            "--out", str(tmp_path / "fw.json")]
+    assert bench_report.main(args) == 1  # ecu_on_tick missing
     assert not (tmp_path / "fw.json").exists()
     (tmp_path / "cg.out").write_text(PROFILE + "cfn=(4) ecu_on_tick\ncalls=4 0\n0 4000\n")
-    assert callgrind_report.main(args) == 0
+    assert bench_report.main(args) == 0
     report = json.loads((tmp_path / "fw.json").read_text())
     assert report["host_instructions_per_call"] == {
         "ctrl_step": 400.0, "ecu_on_frame": 1500.0, "ecu_on_tick": 1000.0}
     assert report["golden_max_float_error_N"] == 0.5
+    assert report["host_stack_bytes"]["ecu_on_frame"] == 352
 
 
 def test_float_bound_reads_the_proven_total(tmp_path, capsys):

@@ -20,19 +20,28 @@ static const ctrl_tables_t integrator = {1, 2, integrator_out, 0, integrator_row
                                          FMAX};
 
 static ecu_t ecu;
+static ecu_run_mode_t mode_under_test;
 
 static void start(const ctrl_tables_t *tables, ecu_run_mode_t mode)
 {
     mock_hal_reset();
+    mode_under_test = mode;
     const ecu_config_t config = {mode, PERIOD_US, TIMEOUT_US};
     CHECK(ecu_init(&ecu, tables, &config));
 }
 
-/* One triggered step; returns the single ForceCmd it must send (and checks its E2E). */
+/* One step with one frame (triggered: the frame itself; periodic: the frame queued, then one
+ * tick); returns the single ForceCmd it must send (and checks its E2E). */
 static force_cmd_t step_frame(const hal_can_frame_t *frame)
 {
     mock_tx_clear();
-    ecu_on_frame(&ecu, frame);
+    if (mode_under_test == ECU_TRIGGERED) {
+        ecu_on_frame(&ecu, frame);
+    } else {
+        CHECK(mock_rx_push(frame));
+        mock_advance(PERIOD_US);
+        ecu_on_tick(&ecu);
+    }
     force_cmd_t cmd = {false, 0, 0, 0};
     CHECK(mock_tx_count() >= 1u);
     CHECK(decode_force(mock_tx(0), &cmd));
@@ -85,9 +94,10 @@ static void test_every_frame_answered_with_the_controller_force(void)
 
 /* Drive the integrator to +Fmax, then fail with the given frame: the force must fall to zero
  * within 20 ms (20 periods) and never rise. */
-static void check_ramp_after(const hal_can_frame_t *fault, uint8_t expected_cause)
+static void check_ramp_after(ecu_run_mode_t mode, const hal_can_frame_t *fault,
+                             uint8_t expected_cause)
 {
-    start(&integrator, ECU_TRIGGERED);
+    start(&integrator, mode);
     uint8_t counter = 0;
     for (; counter < 5u; ++counter) {
         (void)step(counter, 7000, 0);
@@ -108,15 +118,19 @@ static void check_ramp_after(const hal_can_frame_t *fault, uint8_t expected_caus
     }
     CHECK_EQ(previous, 0);
     CHECK(periods * PERIOD_US <= ECU_FAILSAFE_RAMP_US);
-    testing_note("cause 0x%02x: force from Fmax to 0 in %u periods", expected_cause, periods);
+    testing_note("%s, cause 0x%02x: force from Fmax to 0 in %u periods",
+                 mode == ECU_TRIGGERED ? "triggered" : "periodic", expected_cause, periods);
 }
 
 static void test_failsafe_ramps_to_zero_within_20ms(void)
 {
-    hal_can_frame_t f = sensor_frame(6, 7000, 20001); /* BodyAcc beyond +-40 m/s^2 */
-    check_ramp_after(&f, SUP_FAULT_RANGE);
-    f = sensor_frame(13, 7000, 0); /* counter jump of 7 */
-    check_ramp_after(&f, SUP_FAULT_SEQUENCE);
+    const hal_can_frame_t out_of_range = sensor_frame(6, 7000, 20001); /* BodyAcc > 40 m/s^2 */
+    const hal_can_frame_t jump = sensor_frame(13, 7000, 0);           /* counter jump of 7 */
+    const ecu_run_mode_t modes[2] = {ECU_TRIGGERED, ECU_PERIODIC};
+    for (unsigned m = 0; m < 2u; ++m) {
+        check_ramp_after(modes[m], &out_of_range, SUP_FAULT_RANGE);
+        check_ramp_after(modes[m], &jump, SUP_FAULT_SEQUENCE);
+    }
 }
 
 static void test_recovery_resets_the_controller(void)
@@ -160,6 +174,30 @@ static void test_crc_error_is_answered_with_held_sample(void)
     CHECK_EQ(cmd.force, 300); /* x + 2 * 100: the held sample, not 5000 */
     CHECK_EQ(ecu.sup.mode, SUP_ACTIVE);
     CHECK_EQ(ecu.sup.rejected, 1);
+}
+
+/* Frames that arrived corrupted are rejected steps, not also lost ones: two in a row are two
+ * missing periods, below the limit of three. */
+static void test_corrupted_frames_are_not_counted_as_lost(void)
+{
+    start(&integrator, ECU_TRIGGERED);
+    (void)step(0, 100, 0);
+    for (uint8_t c = 1; c <= 2u; ++c) {
+        hal_can_frame_t bad = sensor_frame(c, 100, 0);
+        bad.data[2] ^= 0x01u;
+        (void)step_frame(&bad);
+    }
+    (void)step(3, 100, 0);
+    CHECK_EQ(ecu.sup.mode, SUP_ACTIVE);
+    CHECK_EQ(ecu.sup.rejected, 2);
+    CHECK_EQ(ecu.sup.missed, 0);
+    (void)step(6, 100, 0); /* 4 and 5 never arrived */
+    CHECK_EQ(ecu.sup.missed, 2);
+    CHECK_EQ(ecu.sup.mode, SUP_ACTIVE);
+    (void)step(6, 100, 0);
+    (void)step(9, 100, 0); /* 6 repeated, 7 and 8 lost: 3 periods without a sample */
+    CHECK_EQ(ecu.sup.mode, SUP_RECOVERY); /* failed on the gap; frame 9 starts the way back */
+    CHECK_EQ(ecu.sup.cause, SUP_FAULT_SENSOR_TIMEOUT);
 }
 
 static void test_silence_watchdog(void)
@@ -336,6 +374,7 @@ void run_ecu_tests(void)
     RUN(test_failsafe_ramps_to_zero_within_20ms);
     RUN(test_recovery_resets_the_controller);
     RUN(test_crc_error_is_answered_with_held_sample);
+    RUN(test_corrupted_frames_are_not_counted_as_lost);
     RUN(test_silence_watchdog);
     RUN(test_periodic_mode);
     RUN(test_slow_step_and_refused_sends_are_counted);

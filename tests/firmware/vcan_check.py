@@ -111,11 +111,12 @@ def triggered_run(ecu: Path, iface: str, c: Checks) -> None:
     limit = 15000
     raw = [FORCE.decode(d, scaling=False)["Force"] for d in forces]
     c.check("force within +-Fmax", all(abs(f) <= limit for f in raw), str(raw))
-    decoded = [STATUS.decode(d) for d in statuses]
+    decoded = [STATUS.decode(d, decode_choices=False) for d in statuses]
     c.check("EcuStatus every 10 steps, then one for the silence", len(decoded) == 3,
             f"{len(decoded)} status frames")
     if len(decoded) == 3:
-        c.check("status counts the corrupted frame", decoded[1]["RejectedFrames"] == 1,
+        c.check("status counts the corrupted frame as rejected, not missed",
+                decoded[1]["RejectedFrames"] == 1 and decoded[1]["MissedFrames"] == 0,
                 str(decoded[1]))
         last = decoded[2]
         c.check("silence -> FAILSAFE with sensor-timeout flag",
@@ -139,7 +140,16 @@ def periodic_run(ecu: Path, iface: str, c: Checks) -> None:
 
 
 def interface_down(ecu: Path, iface: str, c: Checks) -> None:
+    proc = start(ecu, iface)
     subprocess.run(["ip", "link", "set", "down", iface], check=True)
+    try:
+        _, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    c.check("interface going down while running -> exit 3",
+            proc.returncode == 3 and f"interface {iface} failed" in err,
+            f"exit {proc.returncode}: {err}")
     result = subprocess.run([str(ecu), "--iface", iface], capture_output=True, text=True,
                             timeout=5)
     subprocess.run(["ip", "link", "set", "up", iface], check=True)

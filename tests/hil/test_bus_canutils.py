@@ -3,6 +3,7 @@ it (in the VM under `make test-hil`)."""
 
 from __future__ import annotations
 
+import io
 import subprocess
 import time
 
@@ -38,13 +39,13 @@ def test_cansend_drives_the_ecu_and_candump_shows_its_frames(can_iface, ecu_bina
         try:
             for k in range(FRAMES):
                 subprocess.run(["cansend", can_iface,
-                                f"100#{sensor_frame_hex(db, k % 15, 0.01 * k, -1.5)}"],
+                                f"100#{sensor_frame_hex(db, k % 15, 0.005 * k, -1.5)}"],
                                check=True)
             time.sleep(0.3)
         finally:
             dump.terminate()
             out, _ = dump.communicate(timeout=5)
-    frames = [f for _, f in Parser(iter(out.splitlines())).iterlines() if f is not None]
+    frames = [f for _, f in Parser(io.StringIO(out)).iterlines() if f is not None]
     forces = [f for f in frames if f.frame_id == 0x200]
     statuses = [f for f in frames if f.frame_id == 0x300]
     assert len(forces) == FRAMES and len(statuses) == FRAMES // 10, out

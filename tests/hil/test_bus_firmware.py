@@ -8,6 +8,7 @@ firmware's tables were generated from.
 
 from __future__ import annotations
 
+import os
 import subprocess
 
 import numpy as np
@@ -16,7 +17,7 @@ from cantools.logreader import Parser
 
 from hil import scenarios
 from hil.bus import DBC_PATH, firmware_link, load_protocol
-from hil.controllers import DesignError, load_design
+from hil.controllers import DEFAULT_DESIGN, DesignError, load_design
 from hil.e2e import frame_crc
 from hil.run import run_scenario
 
@@ -26,8 +27,9 @@ REL_ERR_LIMIT = 0.01
 
 @pytest.fixture(scope="module")
 def real_design(vehicle):
+    """The design the firmware's tables came from: $HIL_DESIGN or build/codegen/design.json."""
     try:
-        return load_design(vehicle)
+        return load_design(vehicle, os.environ.get("HIL_DESIGN", DEFAULT_DESIGN))
     except DesignError as exc:
         pytest.fail(f"{exc}")
 

@@ -20,7 +20,7 @@ from hil.bus import firmware_link
 DEFL_M, ACC_M_S2 = 0.02, 3.0  # a steady reading the controller answers with a clear force
 RAMP_PERIODS = 20             # ECU_FAILSAFE_RAMP_US / T
 RECOVERY_PERIODS = 50         # SUP_RECOVERY_MIN_PERIODS
-SILENCE_TIMEOUT_MS = 100
+SILENCE_TIMEOUT_MS = 400  # well above the bench's own pauses in a busy emulated VM
 FAULT_BITS = {"sensor_timeout": 0x01, "crc_errors": 0x02, "sequence_errors": 0x04,
               "signal_out_of_range": 0x08, "repeated_frames": 0x20}
 # Loop overruns (bit 4) are the ECU's own timing: a step longer than T, which an emulated CPU

@@ -44,6 +44,8 @@ def test_bad_values_exit_2_naming_what(design_path, tmp_path, capsys):
         (["--scenario", "csv", "--speed", "3"], "--road-csv: required"),
         (["--scenario", "bump", "--speed", "3"], "--road-csv/--speed: only for --scenario csv"),
         (["--scenario", "bump", "--controller", "float", "--realtime"], "--realtime: only"),
+        (["--scenario", "bump", "--controller", "c2", "--duration", "1e-5"],
+         "--duration: 1e-05 s is shorter than one sample period"),
         (["--scenario", "bump", "--design", str(tmp_path / "none.json")],
          "none.json: not found; make it with `make design-json"),
         (["--scenario", "bump", "--vehicle", str(tmp_path / "none.toml")],
@@ -116,7 +118,7 @@ def test_demo_rejects_unknown_controllers(capsys):
 
 
 def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
-    """When the bus resolves to "vm" the whole command goes to hil.vm.reexec_in_vm unchanged."""
+    """When the bus resolves to "vm" the whole command goes to hil.vm.reexec_in_vm, plots off."""
     from hil import bus, vm
 
     calls = []
@@ -124,7 +126,42 @@ def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
     monkeypatch.setattr(vm, "reexec_in_vm", lambda argv: calls.append(argv) or 7)
     argv = ["demo", "--design", str(design_path), "--duration", "0.5", "--bus", "auto"]
     code, _, _ = run_cli(argv, capsys)
-    assert code == 7 and calls == [argv]
+    assert code == 7 and calls == [[*argv, "--no-plots"]]
+
+
+def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypatch, tmp_path,
+                                                  capsys):
+    """A stand-in guest (this process, bus faked by the c2 design) runs the re-executed command;
+    the host then draws the plots from its trace files."""
+    from contextlib import contextmanager
+
+    from hil import bus, vm
+
+    @contextmanager
+    def fake_firmware(iface, **kwargs):
+        assert iface == "vcan0"
+        link = design.link("c2")
+        link.name = "firmware"
+        yield link
+
+    guest_argvs = []
+
+    def fake_vm(argv):
+        guest = vm.with_bus(argv, "vcan0")
+        guest_argvs.append(guest)
+        return cli.main(guest)
+
+    monkeypatch.setattr(bus, "resolve_bus", lambda choice: "vm" if choice == "auto" else choice)
+    monkeypatch.setattr(bus, "firmware_link", fake_firmware)
+    monkeypatch.setattr(vm, "reexec_in_vm", fake_vm)
+    out = tmp_path / "fw"
+    code, stdout, _ = run_cli(["run", "--scenario", "bump", "--design", str(design_path),
+                               "--duration", "0.3", "--out", str(out)], capsys)
+    assert code == 0
+    assert "--no-plots" in guest_argvs[0] and guest_argvs[0][-2:] == ["--bus", "vcan0"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["plots"] == [str(out / "time.png"), str(out / "psd.png")]
+    assert (out / "time.png").stat().st_size > 0 and str(out / "psd.png") in stdout
 
 
 def test_list_and_module_entry_point():

@@ -198,3 +198,27 @@ def test_codegen_fixed_tables_track_their_float_design(vehicle, tmp_path):
                               out_dir=tmp_path / name, duration=3.0, seed=0,
                               reference=real.link("float"), plots=False)
         assert result["reference"]["rel_err"] < 1e-3, name
+
+
+def test_progress_bar_reaches_the_end(vehicle, design):
+    import io
+
+    from hil.run import progress_bar
+
+    stream = io.StringIO()
+    calls = []
+    bar = progress_bar("bump/c2", stream)
+    simulate(scenarios.build("bump", vehicle), vehicle, [design.link("c2")], duration=0.5, seed=0,
+             sensors=SensorSet.from_vehicle(vehicle),
+             progress=lambda done, total: (calls.append((done, total)), bar(done, total)))
+    assert calls[-1] == (500, 500) and len(calls) == 101
+    assert stream.getvalue().endswith("] 100%\n") and "\r" in stream.getvalue()
+
+
+def test_fixed_tables_for_another_scaling_are_refused(vehicle, design):
+    from hil.controllers import DesignError, FixedLink
+
+    link = FixedLink({**design.fixed, "input_scale": [2e-5, 0.002]})
+    link.step(4e-5, 0.004)  # two counts of 2e-5: accepted
+    with pytest.raises(DesignError, match=r"fixed.input_scale\[0\] = 2e-05"):
+        link.step(1e-5, 0.0)

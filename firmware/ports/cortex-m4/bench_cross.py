@@ -16,6 +16,10 @@ at the return address of the bl/blx that called it (callees such as fixed_rshr a
 
 QEMU is not cycle accurate, so these are instructions, not cycles (on the part, cycles exceed
 instructions by the multiply/branch/flash wait-state costs).
+
+Stack: an untraced run of the harness over every golden file reports the deepest stack use it saw
+(the free stack is painted at start and scanned at exit); harness frames are included, so it
+bounds what the core needs below the ECU image's 4 KiB stack.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from pathlib import Path
 from qemu_run import QemuError, find_qemu, run_qemu
 
 FUNCTIONS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick")
+STACK_HIGH_WATER = re.compile(r"^stack high-water (\d+) bytes$", re.MULTILINE)
 TRACE_PC = re.compile(r"^Trace \d+: \S+ \[[0-9a-f]+/([0-9a-f]+)/")
 FLASH_CAPACITY = 1024 * 1024
 RAM_CAPACITY = 128 * 1024
@@ -112,10 +117,16 @@ def read_trace(path: Path) -> list[int]:
 
 
 def image_size(size_tool: str, elf: str) -> dict[str, int]:
-    out = subprocess.run([size_tool, elf], capture_output=True, text=True, check=True).stdout
-    text, data, bss = (int(v) for v in out.splitlines()[1].split()[:3])
+    """Berkeley sizes, flash/RAM use and the reserved stack (SysV ``.stack``) of ``elf``."""
+    berkeley = subprocess.run([size_tool, elf], capture_output=True, text=True,
+                              check=True).stdout
+    text, data, bss = (int(v) for v in berkeley.splitlines()[1].split()[:3])
+    sysv = subprocess.run([size_tool, "-A", elf], capture_output=True, text=True,
+                          check=True).stdout
+    stack = next(int(line.split()[1]) for line in sysv.splitlines()
+                 if line.startswith(".stack "))
     return {"text": text, "data": data, "bss": bss, "flash_bytes": text + data,
-            "ram_bytes": data + bss}
+            "ram_bytes": data + bss, "stack_bytes": stack}
 
 
 def summary(values: list[int]) -> dict[str, float | int]:
@@ -181,6 +192,14 @@ def main(argv: list[str] | None = None) -> int:
         trace.unlink(missing_ok=True)
     # One ecu_on_frame and one ecu_on_tick per row; ctrl_step runs bare and inside both.
     rows = len(lines) - 1
+    full = run_qemu(qemu, args.target, ["cross-harness", str(work / "out-all.txt"),
+                                        *(str(g) for g in goldens)], args.timeout)
+    stack = STACK_HIGH_WATER.search(full.stdout)
+    if full.returncode not in (0, 1) or stack is None:
+        print(f"bench-cross: the harness run over all golden files failed (status "
+              f"{full.returncode}) or reported no stack high-water:\n{full.stdout}{full.stderr}",
+              file=sys.stderr)
+        return 1
     if len(counts["ecu_on_frame"]) != rows or len(counts["ecu_on_tick"]) != rows or \
             len(counts["ctrl_step"]) < rows:
         print(f"bench-cross: expected {rows} calls of ecu_on_frame and ecu_on_tick and at least "
@@ -198,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         "image": {"elf": args.ecu, "mcu": "STM32F407VG", **size,
                   "flash_capacity_bytes": FLASH_CAPACITY, "ram_capacity_bytes": RAM_CAPACITY},
         "code_bytes": code_bytes,
+        "stack_high_water_bytes": int(stack.group(1)),
+        "stack_reserved_bytes": size["stack_bytes"],
         # ctrl_step alone; ecu_on_frame (triggered) and ecu_on_tick (periodic) include it, E2E,
         # codec and supervisor; the mock HAL's send is a few instructions of that.
         "target_instructions_per_call": {n: summary(counts[n]) for n in FUNCTIONS},
@@ -217,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     tmp.replace(out)
     per_call = report["target_instructions_per_call"]
-    print(f"{out}: flash {size['flash_bytes']} B, RAM {size['ram_bytes']} B; " +
+    print(f"{out}: flash {size['flash_bytes']} B, RAM {size['ram_bytes']} B (stack high-water "
+          f"{report['stack_high_water_bytes']} of {size['stack_bytes']} B); " +
           ", ".join(f"{n} {per_call[n]['mean']:.0f} instructions "
                     f"({per_call[n]['min']}..{per_call[n]['max']})" for n in FUNCTIONS))
     return 0

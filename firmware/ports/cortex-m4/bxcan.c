@@ -15,13 +15,13 @@ typedef char bxcan_bank_at_0x240[offsetof(bxcan_regs_t, bank) == 0x240u ? 1 : -1
 
 #define MODE_CHANGE_POLLS 1000000u   /* > 11 bit times at 10 kbit/s from a 168 MHz core */
 #define STD_ID_MAX 0x7FFu
-#define CAN1_RX0_PRIORITY 0x40u      /* below SysTick (0x00): time stamps stay consistent */
+#define CAN1_RX0_PRIORITY 0x40u      /* below SysTick (0x00): a burst never delays the tick */
 #define PD0_PD1_MASK 0x0Fu
 
 static hal_can_frame_t rx_queue[BXCAN_RX_QUEUE_LEN];
 static volatile uint32_t rx_head;   /* written by the interrupt */
 static volatile uint32_t rx_tail;   /* written by the consumer */
-static volatile bxcan_stats_t stats;
+volatile bxcan_stats_t bxcan_rx_stats;
 
 static bool wait_msr(uint32_t mask, uint32_t value)
 {
@@ -105,20 +105,12 @@ bool bxcan_receive(hal_can_frame_t *frame)
     return true;
 }
 
-bxcan_stats_t bxcan_stats(void)
-{
-    const uint32_t primask = cm4_irq_save();
-    const bxcan_stats_t copy = {stats.rx_queue_overflows, stats.rx_fifo_overruns};
-    cm4_irq_restore(primask);
-    return copy;
-}
-
 /* Empties FIFO 0 (up to three frames) into the queue; a full queue drops the newest frame so
  * the consumer sees an intact, counted gap rather than silently reordered data. */
 void CAN1_RX0_IRQHandler(void)
 {
     if ((CAN1->RF0R & CAN_RF0R_FOVR0) != 0u) {
-        stats.rx_fifo_overruns = stats.rx_fifo_overruns + 1u;
+        bxcan_rx_stats.rx_fifo_overruns = bxcan_rx_stats.rx_fifo_overruns + 1u;
         CAN1->RF0R = CAN_RF0R_FOVR0;
     }
     while ((CAN1->RF0R & CAN_RF0R_FMP0) != 0u) {
@@ -128,7 +120,7 @@ void CAN1_RX0_IRQHandler(void)
             __asm__ volatile("dmb" ::: "memory");
             rx_head = head + 1u;
         } else {
-            stats.rx_queue_overflows = stats.rx_queue_overflows + 1u;
+            bxcan_rx_stats.rx_queue_overflows = bxcan_rx_stats.rx_queue_overflows + 1u;
         }
         CAN1->RF0R = CAN_RF0R_RFOM0;
     }

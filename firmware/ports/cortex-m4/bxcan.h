@@ -52,7 +52,9 @@ bool bxcan_send(const hal_can_frame_t *frame);
 /* The oldest queued frame; false when none. Single consumer (thread mode). */
 bool bxcan_receive(hal_can_frame_t *frame);
 
-bxcan_stats_t bxcan_stats(void);
+/* Dropped-frame counters, written by the interrupt only; the DBC has no signal for them, so they
+ * are for a debugger or the integrator's diagnostics. */
+extern volatile bxcan_stats_t bxcan_rx_stats;
 
 void CAN1_RX0_IRQHandler(void);
 

@@ -3,7 +3,7 @@
 #   cross-test   golden sequences through the core on QEMU mps2-an386, compared with the host build
 #   bench-cross  flash/RAM and instructions per control step into build/bench/cortex-m4.json
 # Options: M4_RUN_MODE=triggered|periodic, M4_CAN_BITRATE=1000000|500000|...
-.PHONY: cross cross-test bench-cross m4-toolchain m4-qemu
+.PHONY: cross cross-test bench-cross m4-toolchain m4-qemu m4-generated
 
 M4_DIR      := firmware/ports/cortex-m4
 M4_BUILD    := $(BUILD)/cortex-m4
@@ -17,43 +17,49 @@ M4_QEMU_TIMEOUT_S ?= 120
 
 ARM_CC   := arm-none-eabi-gcc
 ARM_SIZE := arm-none-eabi-size
-ARM_NM   := arm-none-eabi-nm
 QEMU_ARM := qemu-system-arm
-HOST_CC  ?= cc
+M4_HOST_CC ?= $(FW_CC)
 
 M4_WARN   := -std=c99 -Wall -Wextra -Wconversion -Werror
 M4_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 M4_CFLAGS := $(M4_ARCH) -Os $(M4_WARN) -ffunction-sections -fdata-sections -g -MMD -MP \
-             -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR)
+             -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
 M4_LDFLAGS := $(M4_ARCH) -nostartfiles --specs=nano.specs -Wl,--gc-sections -L$(M4_DIR)
 M4_HOST_CFLAGS := -O2 -g $(M4_WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
-                  -MMD -MP -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR)
+                  -MMD -MP -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
 
-ifeq ($(M4_RUN_MODE),triggered)
-M4_MODE_DEFINE := -DECU_RUN_PERIODIC=0
-else ifeq ($(M4_RUN_MODE),periodic)
-M4_MODE_DEFINE := -DECU_RUN_PERIODIC=1
-else
+ifneq ($(shell printf '%s' '$(M4_CAN_BITRATE)' | grep -xE '[1-9][0-9]*'),$(M4_CAN_BITRATE))
+$(error M4_CAN_BITRATE must be a bit rate in bit/s (digits only), not '$(M4_CAN_BITRATE)')
+endif
+ifeq ($(filter triggered periodic,$(M4_RUN_MODE)),)
 $(error M4_RUN_MODE must be triggered or periodic, not '$(M4_RUN_MODE)')
 endif
 
 # The control core and the generated tables/codecs, built once per target and linked unchanged
 # into the ECU image and the QEMU harness: the cross-test runs the very objects the ECU runs.
-M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(wildcard $(M4_GEN_DIR)/*.c)
+M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(M4_GEN_DIR)/controller_tables.c \
+               $(M4_GEN_DIR)/suspension.c
 M4_CORE_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CORE_SRC))
-M4_ECU_SRC  := startup.c stm32f407_vectors.c clock_stm32f407.c systick.c bxcan.c bxcan_codec.c \
-               hal_stm32f407.c main_stm32f407.c
+# main_stm32f407.c is compiled once per run mode (obj/mode-<mode>/); the rest is shared.
+M4_ECU_SRC  := startup.c stm32f407_vectors.c clock_stm32f407.c systick.c tim2_clock.c bxcan.c \
+               bxcan_codec.c hal_stm32f407.c
 M4_ECU_OBJ  := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_ECU_SRC))
+M4_MODES    := triggered periodic
+M4_MAIN_OBJ := $(M4_MODES:%=$(M4_BUILD)/obj/mode-%/main_stm32f407.o)
+# The harness drives the ECU through the host tests' mock HAL and frame helpers (B1's, portable).
+M4_MOCK_SRC := tests/firmware/mock_hal.c tests/firmware/frames.c
 M4_QEMU_SRC := startup.c semihosting.c cross_io_semihosting.c cross_harness.c
-M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_QEMU_SRC))
+M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_QEMU_SRC)) \
+               $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_MOCK_SRC))
 M4_CHECK_SRC := startup.c semihosting.c systick.c target_checks.c
 M4_CHECK_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_CHECK_SRC))
-M4_HOST_SRC := $(M4_CORE_SRC) $(addprefix $(M4_DIR)/,cross_io_posix.c cross_harness.c)
+M4_HOST_SRC := $(M4_CORE_SRC) $(M4_MOCK_SRC) $(addprefix $(M4_DIR)/,cross_io_posix.c cross_harness.c)
 M4_HOST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_HOST_SRC))
 M4_TEST_SRC := tests/cortex_m4/test_bxcan_codec.c $(M4_DIR)/bxcan_codec.c
 M4_TEST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_TEST_SRC))
 
 M4_ECU_ELF   := $(M4_BUILD)/suspension-ecu.elf
+M4_MODE_ELFS := $(M4_MODES:%=$(M4_BUILD)/suspension-ecu-%.elf)
 M4_QEMU_ELF  := $(M4_BUILD)/cross-harness.elf
 M4_CHECK_ELF := $(M4_BUILD)/target-checks.elf
 M4_HOST_EXE  := $(M4_BUILD)/cross-harness-host
@@ -63,30 +69,45 @@ m4-toolchain:
 	@command -v $(ARM_CC) >/dev/null || { echo "cross: $(ARM_CC) not found;" \
 	  "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi" >&2; exit 1; }
 
+m4-generated:
+	@test -f $(M4_GEN_DIR)/controller_tables.c -a -f $(M4_GEN_DIR)/suspension.c || { \
+	  echo "cross: $(M4_GEN_DIR)/ lacks controller_tables.c or suspension.c; run make regen" >&2; \
+	  exit 1; }
+
 m4-qemu:
 	@command -v $(QEMU_ARM) >/dev/null || { echo "cross-test: $(QEMU_ARM) not found;" \
 	  "apt-get install qemu-system-arm gcc-arm-none-eabi libnewlib-arm-none-eabi" >&2; exit 1; }
 
-$(M4_BUILD)/obj/%.o: %.c | m4-toolchain
+$(M4_BUILD)/obj/%.o: %.c | m4-toolchain m4-generated
 	@mkdir -p $(@D)
 	$(ARM_CC) $(M4_CFLAGS) -c $< -o $@
 
-$(M4_BUILD)/obj/$(M4_DIR)/main_stm32f407.o: M4_CFLAGS += $(M4_MODE_DEFINE) \
-	-DECU_CAN_BITRATE=$(M4_CAN_BITRATE)u
-# The mode and bit rate are baked into main: rebuild it when they change.
-$(M4_BUILD)/obj/$(M4_DIR)/main_stm32f407.o: $(M4_BUILD)/ecu-options.$(M4_RUN_MODE).$(M4_CAN_BITRATE)
-$(M4_BUILD)/ecu-options.$(M4_RUN_MODE).$(M4_CAN_BITRATE):
+# The options are baked into main and into which image suspension-ecu.elf is: the stamp's name
+# changes with them, so both are redone.
+M4_OPTIONS_STAMP := $(M4_BUILD)/ecu-options.$(M4_RUN_MODE).$(M4_CAN_BITRATE)
+$(M4_OPTIONS_STAMP):
 	@mkdir -p $(@D)
 	@rm -f $(M4_BUILD)/ecu-options.*
 	@touch $@
 
-$(M4_BUILD)/host-obj/%.o: %.c
+$(M4_BUILD)/obj/mode-%/main_stm32f407.o: $(M4_DIR)/main_stm32f407.c $(M4_OPTIONS_STAMP) \
+                                          | m4-toolchain m4-generated
 	@mkdir -p $(@D)
-	$(HOST_CC) $(M4_HOST_CFLAGS) -c $< -o $@
+	$(ARM_CC) $(M4_CFLAGS) -DECU_RUN_PERIODIC=$(if $(filter periodic,$*),1,0) \
+	  -DECU_CAN_BITRATE=$(M4_CAN_BITRATE)u -c $< -o $@
 
-$(M4_ECU_ELF): $(M4_ECU_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/stm32f407.ld $(M4_DIR)/sections.ld
+$(M4_BUILD)/host-obj/%.o: %.c | m4-generated
+	@mkdir -p $(@D)
+	$(M4_HOST_CC) $(M4_HOST_CFLAGS) -c $< -o $@
+
+$(M4_BUILD)/suspension-ecu-%.elf: $(M4_ECU_OBJ) $(M4_BUILD)/obj/mode-%/main_stm32f407.o \
+                                   $(M4_CORE_OBJ) $(M4_DIR)/stm32f407.ld $(M4_DIR)/sections.ld
 	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/stm32f407.ld -Wl,-Map=$(@:.elf=.map) \
-	  $(M4_ECU_OBJ) $(M4_CORE_OBJ) -o $@
+	  $(filter %.o,$^) -o $@
+
+# The image of the chosen mode under the name docs/architecture.md gives.
+$(M4_ECU_ELF): $(M4_BUILD)/suspension-ecu-$(M4_RUN_MODE).elf $(M4_OPTIONS_STAMP)
+	cp $< $@
 
 $(M4_QEMU_ELF): $(M4_QEMU_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
 	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/mps2_an386.ld -Wl,-Map=$(@:.elf=.map) \
@@ -96,22 +117,22 @@ $(M4_CHECK_ELF): $(M4_CHECK_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
 	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/mps2_an386.ld $(M4_CHECK_OBJ) -o $@
 
 $(M4_HOST_EXE): $(M4_HOST_OBJ)
-	$(HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
+	$(M4_HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
 
 $(M4_TEST_EXE): $(M4_TEST_OBJ)
-	$(HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
+	$(M4_HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
 
 cross: $(M4_ECU_ELF)
 	@echo "cross: $(M4_ECU_ELF) (STM32F407, $(M4_RUN_MODE) mode, CAN $(M4_CAN_BITRATE) bit/s)"
 	@$(ARM_SIZE) $<
 	@$(ARM_SIZE) $< | awk 'NR == 2 { printf "flash %d bytes (text + data), RAM %d bytes (data + bss, stack included)\n", $$1 + $$2, $$2 + $$3 }'
 
-cross-test: golden $(M4_QEMU_ELF) $(M4_CHECK_ELF) $(M4_HOST_EXE) $(M4_TEST_EXE) $(VENV_STAMP) \
+cross-test: golden $(M4_MODE_ELFS) $(M4_QEMU_ELF) $(M4_CHECK_ELF) $(M4_HOST_EXE) $(M4_TEST_EXE) $(VENV_STAMP) \
             | m4-qemu
 	$(M4_TEST_EXE)
-	$(PY) -m pytest -q tests/cortex_m4
+	M4_HOST_HARNESS=$(M4_HOST_EXE) M4_TARGET_HARNESS=$(M4_QEMU_ELF) $(PY) -m pytest -q tests/cortex_m4
 	$(PY) $(M4_DIR)/cross_test.py --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
-	  --target-checks $(M4_CHECK_ELF) \
+	  --target-checks $(M4_CHECK_ELF) $(M4_MODE_ELFS:%=--integer-only %) \
 	  --target $(M4_QEMU_ELF) --host $(M4_HOST_EXE) --out $(M4_BUILD)/cross-test \
 	  --golden-dir $(M4_GOLDEN_DIR)
 
@@ -120,7 +141,5 @@ bench-cross: golden $(M4_ECU_ELF) $(M4_QEMU_ELF) | m4-qemu
 	  --ecu $(M4_ECU_ELF) --target $(M4_QEMU_ELF) --out $(BUILD)/bench/cortex-m4.json \
 	  --work $(M4_BUILD)/bench --golden-dir $(M4_GOLDEN_DIR)
 
-bench-parts: bench-cross
-
--include $(M4_CORE_OBJ:.o=.d) $(M4_ECU_OBJ:.o=.d) $(M4_QEMU_OBJ:.o=.d) $(M4_CHECK_OBJ:.o=.d) \
-         $(M4_HOST_OBJ:.o=.d) $(M4_TEST_OBJ:.o=.d)
+-include $(M4_CORE_OBJ:.o=.d) $(M4_ECU_OBJ:.o=.d) $(M4_MAIN_OBJ:.o=.d) $(M4_QEMU_OBJ:.o=.d) \
+         $(M4_CHECK_OBJ:.o=.d) $(M4_HOST_OBJ:.o=.d) $(M4_TEST_OBJ:.o=.d)

@@ -8,11 +8,9 @@
 #define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
 
 /* System Control Block */
-#define SCB_ICSR   REG32(0xE000ED04u)
 #define SCB_VTOR   REG32(0xE000ED08u)
 #define SCB_CPACR  REG32(0xE000ED88u)
 #define SCB_SHPR3  REG32(0xE000ED20u)   /* priorities of PendSV (bits 23:16) and SysTick (31:24) */
-#define SCB_ICSR_PENDSTSET (1u << 26) /* SysTick exception pending */
 #define CPACR_CP10_CP11_FULL (0xFu << 20) /* full access to the FPU coprocessors */
 
 /* SysTick (24-bit down counter) */

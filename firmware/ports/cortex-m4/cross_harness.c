@@ -9,10 +9,12 @@
  *   2. an ECU in triggered mode: a SensorFrame built from the row goes to ecu_on_frame(), so E2E,
  *      the codec and the supervisor run too;
  *   3. an ECU in periodic mode: the frame is queued in the mock CAN receiver and ecu_on_tick() runs.
- * A mock HAL advances the clock by CTRL_SAMPLE_PERIOD_US per row and records the frames each ECU
- * sends. OUT.txt gets one line per row (the force and every frame sent, in hex) so the host and the
- * target outputs can be compared byte for byte; the console gets one `ok`/`FAIL` line per check
- * and a final `N passed, N failed`. Exit status: 0 all passed, 1 a check failed, 2 bad input. */
+ * The host tests' mock HAL and frame helpers (tests/firmware/mock_hal.c, frames.c) advance the
+ * clock by CTRL_SAMPLE_PERIOD_US per row and record the frames each ECU sends. OUT.txt gets one
+ * line per row (the force and every frame sent, in hex) so the host and the target outputs can be
+ * compared byte for byte; the console gets one `ok`/`FAIL` line per check and a final
+ * `N passed, N failed`. Exit status: 0 all passed, 1 a check failed, 2 bad input (OUT.txt is then
+ * removed, not left half written). */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -20,53 +22,16 @@
 #include "controller.h"
 #include "controller_tables.h"
 #include "cross_io.h"
-#include "e2e.h"
 #include "ecu.h"
+#include "frames.h"
 #include "hal.h"
+#include "mock_hal.h"
 #include "suspension.h"
 
-enum { LINE_CAP = 128, IO_CHUNK = 4096, CAPTURE_CAP = 8, RX_QUEUE_CAP = 4 };
+enum { LINE_CAP = 128, IO_CHUNK = 4096 };
 
 /* Triggered mode's bus-silence watchdog; the harness never goes silent, any value >= 1 period. */
 #define SILENCE_TIMEOUT_PERIODS 3u
-
-/* ---- mock HAL ------------------------------------------------------------------------------ */
-
-typedef struct {
-    hal_can_frame_t frames[CAPTURE_CAP];
-    unsigned count;
-    unsigned overflow;
-} capture_t;
-
-static uint32_t mock_now_us;
-static capture_t *mock_capture;      /* where the ECU being stepped sends to */
-static hal_can_frame_t mock_rx[RX_QUEUE_CAP];
-static unsigned mock_rx_count;
-static unsigned mock_rx_next;
-
-uint32_t hal_time_us(void)
-{
-    return mock_now_us;
-}
-
-bool hal_can_send(const hal_can_frame_t *frame)
-{
-    if (mock_capture->count == CAPTURE_CAP) {
-        ++mock_capture->overflow;
-        return false;
-    }
-    mock_capture->frames[mock_capture->count++] = *frame;
-    return true;
-}
-
-bool hal_can_receive(hal_can_frame_t *frame)
-{
-    if (mock_rx_next == mock_rx_count) {
-        return false;
-    }
-    *frame = mock_rx[mock_rx_next++];
-    return true;
-}
 
 /* ---- text output without stdio (the target image has no libc I/O) ------------------------- */
 
@@ -126,20 +91,17 @@ static void put_hex(writer_t *w, uint32_t value, unsigned nibbles)
     }
 }
 
-/* `ID#DATA` as in can-utils' candump -L, frames separated by spaces. */
-static void put_frames(writer_t *w, const capture_t *c)
+/* The frames sent since mock_tx_clear(), as ` ID#DATA` (can-utils' candump -L notation). */
+static void put_sent_frames(writer_t *w)
 {
-    for (unsigned i = 0; i < c->count; ++i) {
+    for (size_t i = 0; i < mock_tx_count(); ++i) {
+        const hal_can_frame_t *frame = mock_tx(i);
         put_char(w, ' ');
-        put_hex(w, c->frames[i].id, 3u);
+        put_hex(w, frame->id, 3u);
         put_char(w, '#');
-        for (unsigned b = 0; b < c->frames[i].len && b < 8u; ++b) {
-            put_hex(w, c->frames[i].data[b], 2u);
+        for (unsigned b = 0; b < frame->len && b < 8u; ++b) {
+            put_hex(w, frame->data[b], 2u);
         }
-    }
-    if (c->overflow > 0u) {
-        put_str(w, " overflow=");
-        put_int(w, c->overflow);
     }
 }
 
@@ -310,33 +272,22 @@ static void report(tally_t *t, const char *file, const check_t *c, unsigned rows
 }
 
 /* The force an ECU answered with in this period: the Force signal of its one ForceCmd, which must
- * echo the sensor counter; anything else (no command, two commands, a wrong echo) is reported as
- * the out-of-range value INT32_MIN so it can never match a real force. */
-static int64_t commanded_force(const capture_t *c, uint8_t sensor_counter)
+ * carry a good CRC and echo the sensor counter; anything else (no command, two commands, a bad
+ * CRC or echo) is reported as INT32_MIN, which can never match a real force. */
+static int64_t commanded_force(uint8_t sensor_counter)
 {
     int64_t force = INT32_MIN;
     unsigned commands = 0;
-    for (unsigned i = 0; i < c->count; ++i) {
-        if (c->frames[i].id == SUSPENSION_FORCE_CMD_FRAME_ID) {
-            struct suspension_force_cmd_t cmd;
+    for (size_t i = 0; i < mock_tx_count(); ++i) {
+        force_cmd_t cmd;
+        if (decode_force(mock_tx(i), &cmd)) {
             ++commands;
-            if (suspension_force_cmd_unpack(&cmd, c->frames[i].data, c->frames[i].len) == 0 &&
-                cmd.sensor_counter_echo == sensor_counter) {
+            if (cmd.crc_ok && cmd.echo == sensor_counter) {
                 force = cmd.force;
             }
         }
     }
     return commands == 1u ? force : INT32_MIN;
-}
-
-static hal_can_frame_t sensor_frame(e2e_sender_t *tx, int16_t defl_raw, int16_t acc_raw)
-{
-    hal_can_frame_t frame = {SUSPENSION_SENSOR_FRAME_FRAME_ID, E2E_FRAME_LEN, {0}};
-    const struct suspension_sensor_frame_t signals = {
-        .sensor_crc = 0u, .sensor_counter = 0u, .susp_defl = defl_raw, .body_acc = acc_raw};
-    (void)suspension_sensor_frame_pack(frame.data, &signals, sizeof frame.data);
-    e2e_protect(tx, (uint16_t)frame.id, frame.data);
-    return frame;
 }
 
 /* Runs one golden file; returns 2 on bad input (nothing more is checked), else 0. */
@@ -345,9 +296,6 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
     static reader_t in;
     static ecu_t triggered;
     static ecu_t periodic;
-    static e2e_sender_t sensor_tx;
-    static capture_t sent_triggered;
-    static capture_t sent_periodic;
     ctrl_state_t state;
     char line[LINE_CAP];
     check_t vs_golden = {"ctrl_step force equals the golden force_raw", 0u, 0u, 0, 0};
@@ -380,9 +328,8 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
         ECU_TRIGGERED, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
     static const ecu_config_t periodic_config = {
         ECU_PERIODIC, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
-    mock_now_us = 0u;
+    mock_hal_reset();
     ctrl_reset(&state);
-    e2e_sender_reset(&sensor_tx);
     if (!ecu_init(&triggered, &ctrl_tables, &triggered_config) ||
         !ecu_init(&periodic, &ctrl_tables, &periodic_config)) {
         put_str(&console_line, "error: ecu_init rejected the generated tables or the config\n");
@@ -423,37 +370,32 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
 
         const int32_t y[CTRL_NY] = {(int32_t)defl, (int32_t)acc};
         const int32_t force = ctrl_step(&state, &ctrl_tables, y);
-        const hal_can_frame_t frame = sensor_frame(&sensor_tx, (int16_t)defl, (int16_t)acc);
-        const uint8_t counter = frame.data[1] & 0x0Fu;
+        const uint8_t counter = (uint8_t)(rows % E2E_COUNTER_MODULUS);
+        const hal_can_frame_t frame = sensor_frame(counter, (int16_t)defl, (int16_t)acc);
+        mock_advance(CTRL_SAMPLE_PERIOD_US);
 
-        mock_now_us += CTRL_SAMPLE_PERIOD_US;
-        sent_triggered.count = sent_triggered.overflow = 0u;
-        mock_capture = &sent_triggered;
+        put_int(out, rows);
+        put_char(out, ' ');
+        put_int(out, force);
+        put_str(out, " T");
+        mock_tx_clear();
         ecu_on_frame(&triggered, &frame);
+        put_sent_frames(out);
+        check_row(&vs_triggered, rows, commanded_force(counter), force);
 
-        sent_periodic.count = sent_periodic.overflow = 0u;
-        mock_capture = &sent_periodic;
-        mock_rx[0] = frame;
-        mock_rx_count = 1u;
-        mock_rx_next = 0u;
+        put_str(out, " P");
+        mock_tx_clear();
+        (void)mock_rx_push(&frame);
         ecu_on_tick(&periodic);
+        put_sent_frames(out);
+        check_row(&vs_periodic, rows, commanded_force(counter), force);
+        put_char(out, '\n');
 
         if (!suspension_sensor_frame_susp_defl_is_in_range((int16_t)defl) ||
             !suspension_sensor_frame_body_acc_is_in_range((int16_t)acc)) {
             ++out_of_range;
         }
         check_row(&vs_golden, rows, force, golden);
-        check_row(&vs_triggered, rows, commanded_force(&sent_triggered, counter), force);
-        check_row(&vs_periodic, rows, commanded_force(&sent_periodic, counter), force);
-
-        put_int(out, rows);
-        put_char(out, ' ');
-        put_int(out, force);
-        put_str(out, " T");
-        put_frames(out, &sent_triggered);
-        put_str(out, " P");
-        put_frames(out, &sent_periodic);
-        put_char(out, '\n');
         ++rows;
     }
     io_close(in.handle);
@@ -506,6 +448,9 @@ int harness_main(int argc, char **argv)
     }
     flush(&out);
     io_close(out.handle);
+    if (out.failed || status != 0) {
+        io_remove(argv[1]);
+    }
     if (out.failed) {
         put_str(&console_line, "error: writing the output file ");
         put_str(&console_line, argv[1]);

@@ -15,6 +15,8 @@ int32_t io_read(int32_t handle, void *buf, size_t len);
 /* 0 when all len bytes were written. */
 int32_t io_write(int32_t handle, const void *buf, size_t len);
 void io_close(int32_t handle);
+/* Deletes a file (a half-written output). */
+void io_remove(const char *path);
 /* The handle of the console (stdout on the host, ":tt" on the target). */
 int32_t io_console(void);
 

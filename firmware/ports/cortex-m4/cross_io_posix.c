@@ -34,6 +34,11 @@ void io_close(int32_t handle)
     (void)close(handle);
 }
 
+void io_remove(const char *path)
+{
+    (void)unlink(path);
+}
+
 int32_t io_console(void)
 {
     return STDOUT_FILENO;

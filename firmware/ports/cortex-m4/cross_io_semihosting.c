@@ -5,6 +5,12 @@
 
 enum { MAX_ARGS = 32, CMDLINE_CAP = 2048 };
 
+/* Stack bounds from the linker script; the free part is painted so the run's deepest use can be
+ * read back at the end (the harness frames included, so an upper bound for the core's). */
+extern uint32_t _sstack, _estack;
+#define STACK_PAINT 0x5AC3A55Au
+#define STACK_MARGIN_WORDS 16u
+
 static int32_t console = -1;
 
 int32_t io_open(const char *path, int write)
@@ -27,6 +33,11 @@ void io_close(int32_t handle)
     (void)sh_close(handle);
 }
 
+void io_remove(const char *path)
+{
+    (void)sh_remove(path);
+}
+
 int32_t io_console(void)
 {
     if (console < 0) {
@@ -37,11 +48,7 @@ int32_t io_console(void)
 
 static void print(const char *text)
 {
-    size_t n = 0;
-    while (text[n] != '\0') {
-        ++n;
-    }
-    (void)sh_write(io_console(), text, n);
+    sh_print(io_console(), text);
 }
 
 /* A fault in the code under test ends the run with a distinct status instead of hanging QEMU
@@ -62,6 +69,24 @@ void BusFault_Handler(void)
 {
     print("FAIL: BusFault on the target\n");
     sh_exit(70);
+}
+
+static void paint_free_stack(void)
+{
+    uint32_t *sp;
+    __asm__ volatile("mov %0, sp" : "=r"(sp));
+    for (uint32_t *p = &_sstack; p < sp - STACK_MARGIN_WORDS; ++p) {
+        *p = STACK_PAINT;
+    }
+}
+
+static uint32_t stack_high_water_bytes(void)
+{
+    const uint32_t *p = &_sstack;
+    while (p < &_estack && *p == STACK_PAINT) {
+        ++p;
+    }
+    return (uint32_t)((uintptr_t)&_estack - (uintptr_t)p);
 }
 
 int main(void)
@@ -89,5 +114,10 @@ int main(void)
         }
     }
     argv[argc] = 0;
-    sh_exit(harness_main(argc, argv));
+    paint_free_stack();
+    const int status = harness_main(argc, argv);
+    print("stack high-water ");
+    sh_print_uint(io_console(), stack_high_water_bytes());
+    print(" bytes\n");
+    sh_exit(status);
 }

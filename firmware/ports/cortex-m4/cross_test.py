@@ -61,6 +61,16 @@ def compare(host_text: str, target_text: str, goldens: list[str]) -> list[tuple[
     return checks
 
 
+# VFP/FPv4 mnemonics all start with v (vadd.f32, vldr, vmov, vcvt, vpush, vmrs, ...); no other
+# ARMv7E-M instruction does.
+VFP_INSTRUCTION = re.compile(r"^\s*[0-9a-f]+:\s+(?:[0-9a-f]{4} ?)+\s+(v[a-z0-9.]+)\b")
+
+
+def float_instructions(disassembly: str) -> list[str]:
+    """Lines of ``objdump -d`` output that are floating-point (VFP) instructions."""
+    return [line.strip() for line in disassembly.splitlines() if VFP_INSTRUCTION.match(line)]
+
+
 SUMMARY = re.compile(r"^(\d+) passed, (\d+) failed$", re.MULTILINE)
 
 
@@ -102,6 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="directory for the two outputs")
     parser.add_argument("--golden-dir", required=True)
     parser.add_argument("--target-checks", help="target-checks.elf: startup and SysTick on QEMU")
+    parser.add_argument("--integer-only", metavar="ELF", action="append", default=[],
+                        help="image that must contain no floating-point instruction (the ECU); "
+                             "repeatable")
+    parser.add_argument("--objdump", default="arm-none-eabi-objdump")
     args = parser.parse_args(argv)
 
     goldens = sorted(str(p) for p in Path(args.golden_dir).glob("*.csv"))
@@ -109,8 +123,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cross-test: --golden-dir {args.golden_dir}: no *.csv golden files "
               "(run `make golden`)", file=sys.stderr)
         return 2
-    for path, what in ((args.target, "--target"), (args.host, "--host"),
-                       (args.target_checks, "--target-checks")):
+    named = [(args.target, "--target"), (args.host, "--host"),
+             (args.target_checks, "--target-checks")]
+    for path, what in named + [(elf, "--integer-only") for elf in args.integer_only]:
         if path is not None and not Path(path).is_file():
             print(f"cross-test: {what} {path}: no such file", file=sys.stderr)
             return 2
@@ -128,9 +143,17 @@ def main(argv: list[str] | None = None) -> int:
 
     checks: list[tuple[bool, str]] = []
     passed = failed = 0
+    for elf in args.integer_only:
+        disassembly = subprocess.run([args.objdump, "-d", elf], capture_output=True, text=True,
+                                     check=True).stdout
+        found = float_instructions(disassembly)
+        checks.append((not found, f"{elf}: no floating-point instruction" +
+                       ("" if not found else f"; found {len(found)}, first: {found[0]}")))
     if args.target_checks is not None:
         try:
-            run = run_qemu(qemu, args.target_checks, ["target-checks"], args.timeout)
+            # icount: virtual time follows the instruction count, so SysTick is deterministic.
+            run = run_qemu(qemu, args.target_checks, ["target-checks"], args.timeout,
+                           ["-icount", "shift=0"])
         except QemuError as error:
             print(f"cross-test: {error}", file=sys.stderr)
             return 2

@@ -1,11 +1,11 @@
-/* firmware/core/hal.h on the STM32F407: time from SysTick, CAN through bxCAN1. */
+/* firmware/core/hal.h on the STM32F407: time from TIM2, CAN through bxCAN1. */
 #include "bxcan.h"
 #include "hal.h"
-#include "systick.h"
+#include "tim2_clock.h"
 
 uint32_t hal_time_us(void)
 {
-    return systick_time_us();
+    return tim2_clock_us();
 }
 
 bool hal_can_send(const hal_can_frame_t *frame)

@@ -1,8 +1,8 @@
-/* The suspension ECU on an STM32F407: clocks, SysTick at CTRL_SAMPLE_PERIOD_US, bxCAN1 at
- * ECU_CAN_BITRATE accepting only SensorFrame, then the core's main loop in the mode chosen at
- * build time (ECU_RUN_PERIODIC = 0: triggered, one step per SensorFrame; 1: periodic, one step per
- * SysTick). All control work runs in thread mode; the interrupts only count ticks and queue
- * frames. */
+/* The suspension ECU on an STM32F407: clocks, TIM2 as the microsecond clock, SysTick at
+ * CTRL_SAMPLE_PERIOD_US, bxCAN1 at ECU_CAN_BITRATE accepting only SensorFrame, then the core's
+ * main loop in the mode chosen at build time (ECU_RUN_PERIODIC = 0: triggered, one step per
+ * SensorFrame; 1: periodic, one step per SysTick). All control work runs in thread mode; the
+ * interrupts only count ticks and queue frames. */
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -13,6 +13,7 @@
 #include "ecu.h"
 #include "suspension.h"
 #include "systick.h"
+#include "tim2_clock.h"
 
 #ifndef ECU_CAN_BITRATE
 #define ECU_CAN_BITRATE 1000000u
@@ -24,7 +25,7 @@
 /* The bit rate must be an exact 8..25 quanta of at most 1024 APB1 clocks each (bxcan_bit_timing
  * searches the same space at run time; failing here beats a silent ECU). */
 #if ECU_CAN_BITRATE == 0 || CLOCK_APB1_HZ % ECU_CAN_BITRATE != 0
-#error "ECU_CAN_BITRATE must divide the 42 MHz APB1 clock"
+#error "ECU_CAN_BITRATE (make M4_CAN_BITRATE): must divide the 42 MHz APB1 clock"
 #endif
 #define CLOCKS_PER_BIT (CLOCK_APB1_HZ / ECU_CAN_BITRATE)
 #define QUANTA_FIT(n) (CLOCKS_PER_BIT % (n) == 0 && CLOCKS_PER_BIT / (n) <= 1024)
@@ -32,7 +33,7 @@
       QUANTA_FIT(13) || QUANTA_FIT(14) || QUANTA_FIT(15) || QUANTA_FIT(16) || QUANTA_FIT(17) || \
       QUANTA_FIT(18) || QUANTA_FIT(19) || QUANTA_FIT(20) || QUANTA_FIT(21) || QUANTA_FIT(22) || \
       QUANTA_FIT(23) || QUANTA_FIT(24) || QUANTA_FIT(25))
-#error "ECU_CAN_BITRATE: no bit timing of 8..25 quanta fits the 42 MHz APB1 clock"
+#error "ECU_CAN_BITRATE (make M4_CAN_BITRATE): no bit timing of 8..25 quanta fits 42 MHz APB1"
 #endif
 /* Triggered mode: bus silence that trips the core's watchdog. */
 #define ECU_SILENCE_TIMEOUT_US (5u * CTRL_SAMPLE_PERIOD_US)
@@ -101,7 +102,8 @@ int main(void)
 
     /* Without its clock, timing or bus the ECU must not command force: it stays silent, and the
      * actuator's own loss-of-command timeout takes it to passive. */
-    if (!clock_init() || !systick_start(CLOCK_CORE_HZ, CTRL_SAMPLE_PERIOD_US) ||
+    if (!clock_init() || !tim2_clock_start(CLOCK_APB1_TIMER_HZ) ||
+        !systick_start(CLOCK_CORE_HZ, CTRL_SAMPLE_PERIOD_US) ||
         !bxcan_init(CLOCK_APB1_HZ, ECU_CAN_BITRATE, SUSPENSION_SENSOR_FRAME_FRAME_ID) ||
         !ecu_init(&ecu, &ctrl_tables, &config)) {
         for (;;) {

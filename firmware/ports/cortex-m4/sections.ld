@@ -1,7 +1,7 @@
 /* Output sections shared by every image of the Cortex-M4 port. The including script defines the
  * MEMORY regions FLASH (code, read-only data, .data load image) and RAM (data, bss, stack) and
  * the symbol STACK_SIZE. Symbols exported to startup.c: _sidata, _sdata, _edata, _sbss, _ebss,
- * _estack. */
+ * _sstack (lowest stack address), _estack (initial SP). */
 ENTRY(Reset_Handler)
 
 SECTIONS
@@ -61,6 +61,7 @@ SECTIONS
 
     .stack (NOLOAD) : ALIGN(8)
     {
+        _sstack = .;
         . = . + STACK_SIZE;
         _estack = .;
     } > RAM

@@ -7,6 +7,7 @@ enum {
     SYS_CLOSE = 0x02,
     SYS_WRITE = 0x05,
     SYS_READ = 0x06,
+    SYS_REMOVE = 0x0E,
     SYS_GET_CMDLINE = 0x15,
     SYS_EXIT_EXTENDED = 0x20,
     ADP_STOPPED_APPLICATION_EXIT = 0x20026,
@@ -41,6 +42,12 @@ int32_t sh_close(int32_t handle)
     return sh_call(SYS_CLOSE, block);
 }
 
+int32_t sh_remove(const char *path)
+{
+    const uint32_t block[2] = {(uint32_t)(uintptr_t)path, (uint32_t)length_of(path)};
+    return sh_call(SYS_REMOVE, block);
+}
+
 int32_t sh_read(int32_t handle, void *buf, size_t len)
 {
     const uint32_t block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)buf, (uint32_t)len};
@@ -55,6 +62,22 @@ int32_t sh_write(int32_t handle, const void *buf, size_t len)
 {
     const uint32_t block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)buf, (uint32_t)len};
     return sh_call(SYS_WRITE, block);
+}
+
+void sh_print(int32_t handle, const char *text)
+{
+    (void)sh_write(handle, text, length_of(text));
+}
+
+void sh_print_uint(int32_t handle, uint32_t value)
+{
+    char digits[10];
+    size_t n = sizeof digits;
+    do {
+        digits[--n] = (char)('0' + (int)(value % 10u));
+        value /= 10u;
+    } while (value != 0u);
+    (void)sh_write(handle, &digits[n], sizeof digits - n);
 }
 
 int32_t sh_get_cmdline(char *buf, size_t cap)

@@ -11,10 +11,15 @@ enum { SH_MODE_READ_BINARY = 1, SH_MODE_WRITE_BINARY = 5 };
 /* Opens a host file (":tt" is the console). Returns a handle, or -1. */
 int32_t sh_open(const char *path, uint32_t mode);
 int32_t sh_close(int32_t handle);
+/* Deletes a host file; 0 on success. */
+int32_t sh_remove(const char *path);
 /* Returns the number of bytes read (0 at end of file), or -1 on error. */
 int32_t sh_read(int32_t handle, void *buf, size_t len);
 /* Returns 0 when all bytes were written. */
 int32_t sh_write(int32_t handle, const void *buf, size_t len);
+/* Writes a NUL-terminated text / an unsigned decimal number (console messages). */
+void sh_print(int32_t handle, const char *text);
+void sh_print_uint(int32_t handle, uint32_t value);
 /* Copies the command line (-semihosting-config arg=...) into buf, NUL terminated; 0 on success. */
 int32_t sh_get_cmdline(char *buf, size_t cap);
 /* Ends the emulation with the given exit status (SYS_EXIT_EXTENDED). */

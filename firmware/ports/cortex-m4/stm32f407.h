@@ -1,4 +1,5 @@
-/* STM32F407 peripheral registers used by the ECU image (RM0090 rev 19): RCC, FLASH, GPIO, bxCAN1.
+/* STM32F407 peripheral registers used by the ECU image (RM0090 rev 19): RCC, FLASH, TIM2, GPIO,
+ * bxCAN1.
  * Memory map: flash 0x08000000 (1 MiB), SRAM1+SRAM2 0x20000000 (128 KiB), APB1 0x40000000,
  * AHB1 0x40020000. */
 #ifndef STM32F407_H
@@ -26,6 +27,7 @@
 #define RCC_CFGR_PPRE1_DIV4 (5u << 10)
 #define RCC_CFGR_PPRE2_DIV2 (4u << 13)
 #define RCC_AHB1ENR_GPIODEN (1u << 3)
+#define RCC_APB1ENR_TIM2EN  (1u << 0)
 #define RCC_APB1ENR_CAN1EN  (1u << 25)
 
 /* FLASH interface (0x40023C00) */
@@ -34,6 +36,15 @@
 #define FLASH_ACR_PRFTEN (1u << 8)
 #define FLASH_ACR_ICEN   (1u << 9)
 #define FLASH_ACR_DCEN   (1u << 10)
+
+/* TIM2 (0x40000000), 32-bit general-purpose timer */
+#define TIM2_CR1 REG32(0x40000000u)
+#define TIM2_EGR REG32(0x40000014u)
+#define TIM2_CNT REG32(0x40000024u)
+#define TIM2_PSC REG32(0x40000028u)
+#define TIM2_ARR REG32(0x4000002Cu)
+#define TIM_CR1_CEN (1u << 0)
+#define TIM_EGR_UG  (1u << 0)
 
 /* GPIOD (0x40020C00) */
 #define GPIOD_MODER   REG32(0x40020C00u)

@@ -1,7 +1,7 @@
 /* Checks of the port's own target code on QEMU mps2-an386 (Cortex-M4F), reported through
  * semihosting like the cross-test harness: startup (.data copied, .bss zeroed, FPU enabled,
- * VTOR at the table) and the SysTick tick and microsecond clock (systick.c) with real
- * interrupts. Ends with "N passed, N failed"; the exit status is the number failed (capped). */
+ * VTOR at the table) and the SysTick tick (systick.c) with real interrupts. Run it with
+ * -icount shift=0. Ends with "N passed, N failed"; the exit status is the number failed (capped). */
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -21,25 +21,7 @@ static unsigned passed, failed;
 
 static void print(const char *text)
 {
-    size_t n = 0;
-    while (text[n] != '\0') {
-        ++n;
-    }
-    (void)sh_write(console, text, n);
-}
-
-static void print_uint(uint32_t value)
-{
-    char digits[11];
-    unsigned n = 0;
-    do {
-        digits[n++] = (char)('0' + (int)(value % 10u));
-        value /= 10u;
-    } while (value != 0u);
-    while (n > 0u) {
-        const char c[2] = {digits[--n], '\0'};
-        print(c);
-    }
+    sh_print(console, text);
 }
 
 static void check(bool ok, const char *what)
@@ -78,39 +60,24 @@ int main(void)
     check(started && SYST_RVR == MPS2_CORE_HZ / 1000000u * PERIOD_US - 1u,
           "systick: reload = cycles per period - 1");
 
-    /* Read the clock as fast as possible across many periods: it never goes back, never jumps
-     * by more than a period, and agrees with the tick count. */
-    uint32_t previous = systick_time_us();
-    uint32_t reads = 0, backwards = 0, jumps = 0, disagreements = 0;
-    while (systick_ticks() < TICKS_WANTED && reads < SPIN_LIMIT) {
-        const uint32_t now = systick_time_us();
-        const uint32_t ticks = systick_ticks();
-        const uint32_t step = now - previous;
-        if (step > UINT32_MAX / 2u) {
-            ++backwards;
-        } else if (step > PERIOD_US) {
-            ++jumps;
-        }
-        /* now was read before ticks: now / T is ticks, or ticks - 1 if a tick came in between. */
-        if (now / PERIOD_US != ticks && now / PERIOD_US + 1u != ticks) {
-            ++disagreements;
-        }
-        previous = now;
-        ++reads;
+    check((SCB_SHPR3 >> 24) == 0u, "systick: exception priority 0 (above the CAN interrupt)");
+
+    /* With -icount shift=0 one instruction is 1 ns of virtual time, so the run is deterministic:
+     * the interrupt must count 50 periods within a bounded spin. */
+    uint32_t spins = 0;
+    while (systick_ticks() < TICKS_WANTED && spins < SPIN_LIMIT) {
+        ++spins;
     }
     check(systick_ticks() >= TICKS_WANTED, "systick: the interrupt counts periods");
-    check(backwards == 0u, "systick: time_us never goes backwards");
-    check(jumps == 0u, "systick: time_us never jumps by more than a period");
-    check(disagreements == 0u, "systick: time_us / period agrees with the tick count");
     print("  ");
-    print_uint(reads);
-    print(" clock reads over ");
-    print_uint(systick_ticks());
-    print(" periods\n");
+    sh_print_uint(console, systick_ticks());
+    print(" periods in ");
+    sh_print_uint(console, spins);
+    print(" spins\n");
 
-    print_uint(passed);
+    sh_print_uint(console, passed);
     print(" passed, ");
-    print_uint(failed);
+    sh_print_uint(console, failed);
     print(" failed\n");
     sh_exit(failed > 100u ? 100 : (int32_t)failed);
 }

@@ -1,0 +1,182 @@
+"""design_all on the paper vehicle: the three controllers, their limits (checked with an
+independently built closed loop), the LQG bound's optimality, the γ cross-checks and the summary.
+The design runs once per session (fixture ``paper_design`` in conftest.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+from threadpoolctl import threadpool_limits
+
+from codegen.analysis import Assessment, Scenarios, assess
+from codegen.design import PAPER_GAIN, ObserverController
+from codegen.hinf import SynthesisError, central_controller
+from codegen.lqg import lqg_bound
+from codegen.model import bump_profile
+from codegen.observer import ObserverController as CanonicalObserverController
+from codegen.weight_search import SearchSettings, search
+from codegen.weights import weighted_plant
+
+
+@pytest.fixture(autouse=True)
+def _single_thread_blas():
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+def _loop_by_interconnect(plant, ctrl):
+    """Closed loop built by python-control from named signals, not by codegen.analysis."""
+    P = control.ss(plant.A, np.hstack([plant.Bw, plant.Bu]), np.vstack([plant.Cz, plant.Cy]),
+                   np.block([[np.zeros((4, 3)), plant.Dzu], [plant.Dyw, np.zeros((2, 1))]]),
+                   inputs=["W", "nd", "na", "u"], outputs=["acc", "s", "t", "f", "yd", "ya"])
+    K = control.ss(ctrl.A + ctrl.Bu @ ctrl.C, ctrl.By, ctrl.C, ctrl.Dy,
+                   inputs=["yd", "ya"], outputs=["u"])
+    return control.interconnect([P, K], inplist=["W", "nd", "na"],
+                                outlist=["acc", "s", "t", "f"])
+
+
+def test_interface(paper_design):
+    d = paper_design
+    assert set(d.controllers) == {"c1", "c2", "lqg"}
+    assert ObserverController is CanonicalObserverController
+    for name, ctrl in d.controllers.items():
+        assert ctrl.name == name and ctrl.description
+        assert ctrl.By.shape == (ctrl.nx, 2) and ctrl.Bu.shape == (ctrl.nx, 1)
+        assert ctrl.C.shape == (1, ctrl.nx) and ctrl.Dy.shape == (1, 2)
+        assert ctrl.spectral_abscissa() < 0, name          # Hurwitz: bounded fixed-point states
+        assert np.all(ctrl.Dy == 0)
+    assert d.controllers["c1"].nx == 5 and d.controllers["lqg"].nx == 5
+    assert d.controllers["c2"].nx == 9                   # + the 4 states of the ISO 2631 weight
+    assert d.plant.road_class == "B" and d.plant.speed == 30.0
+
+
+@pytest.mark.parametrize("name", ["c1", "c2", "lqg"])
+def test_every_limit_holds_in_an_independent_closed_loop(paper_design, name):
+    d, v = paper_design, paper_design.vehicle
+    loop = _loop_by_interconnect(d.plant, d.controllers[name])
+    assert np.max(loop.poles().real) < 0
+    # random road: exact covariance
+    P = scipy.linalg.solve_continuous_lyapunov(loop.A, -loop.B @ loop.B.T)
+    rms = np.sqrt(np.diag(loop.C @ P @ loop.C.T)) * [1, v.s_max, v.static_load, v.f_max]
+    assert 3 * rms[1] <= v.s_max and 3 * rms[2] <= v.static_load and 3 * rms[3] <= v.f_max
+    ours = d.linear_metrics[name]["rms"]
+    assert rms[0] == pytest.approx(ours["body_acc_m_s2"], rel=1e-6)
+    assert rms[3] == pytest.approx(ours["force_N"], rel=1e-6)
+    # bump: python-control's simulator, the road filter driven so that its state is the bump
+    t = np.arange(0.0, 3.0, 5e-4)
+    zr, zr_dot = bump_profile(t, 0.05, 8.0, 30.0)
+    W = (zr_dot + d.plant.a1 * zr) / d.plant.b1
+    resp = control.forced_response(loop, t, np.vstack([W, np.zeros((2, len(t)))]))
+    peaks = np.max(np.abs(resp.outputs), axis=1) * [1, v.s_max, v.static_load, v.f_max]
+    assert peaks[1] <= v.s_max and peaks[2] <= v.static_load and peaks[3] <= v.f_max
+    assert peaks[3] == pytest.approx(d.linear_metrics[name]["bump_peak"]["force_N"], rel=5e-3)
+
+
+def test_lqg_is_the_lowest_and_every_active_design_beats_passive(paper_design):
+    rms = paper_design.summary()["rms_body_acc_m_s2"]
+    assert rms["lqg"] <= min(rms["c1"], rms["c2"]) + 1e-9
+    assert max(rms["c1"], rms["c2"], rms["lqg"]) < rms["passive"]
+
+
+def test_lqg_bound_is_optimal_among_nearby_feasible_lqg_designs(paper_design):
+    """KKT check by perturbation: no feasible LQG with nearby weights does better."""
+    d, v = paper_design, paper_design.vehicle
+    bound = d.linear_metrics["lqg"]["rms"]["body_acc_m_s2"]
+    base = d.searches["lqg"]["weights"]
+    scen = Scenarios(3.0, 0.05, 8.0, 30.0, 3.0, 1e-3)
+    tried = feasible = 0
+    for key in base:
+        for factor in (0.8, 1.25):
+            w = dict(base) | {key: base[key] * factor if base[key] > 0 else 1e-3}
+            ctrl, _ = central_controller(weighted_plant(d.plant, w, allow_zero=True), math.inf,
+                                         "l", "")
+            a = assess(d.plant, ctrl, v, scen, False)
+            tried += 1
+            if a.worst[1] <= 1.0:
+                feasible += 1
+                # the bound is solved on limits tightened by BOUND_MARGIN (1e-5 in variance)
+                assert a.rms["body_acc_m_s2"] >= bound * (1 - 1e-5), (key, factor)
+    assert tried == 6 and feasible >= 1
+
+
+def test_gamma_cross_checks(paper_design):
+    d = paper_design
+    s = d.summary()
+    assert d.slycot_gamma_opt == pytest.approx(d.gamma_opt, rel=5e-3)
+    backoff = d.weights["backoff"]
+    assert backoff in d.vehicle.design["gamma_backoffs"]
+    assert d.gamma_used == pytest.approx((1 + backoff) * d.gamma_opt, rel=1e-12)
+    assert s["checks"]["c1_weighted_closed_loop_norm"] < d.gamma_used
+
+
+def test_paper_gain_check(paper_design):
+    check = paper_design.checks["paper_gain"]
+    assert check["u=-Kx"]["stable"] and not check["u=+Kx"]["stable"]
+    A = paper_design.plant.A - paper_design.plant.Bu @ PAPER_GAIN
+    assert np.max(np.linalg.eigvals(A).real) == pytest.approx(check["u=-Kx"]["max_real_pole"])
+
+
+def test_summary_is_json_and_has_the_closing_figures(paper_design):
+    s = paper_design.summary()
+    text = json.dumps(s, allow_nan=False)
+    assert json.loads(text)["gamma_opt"] == paper_design.gamma_opt
+    for key in ("gamma_opt", "gamma_used", "slycot_gamma_opt", "weights", "designs",
+                "linear_metrics", "rms_body_acc_m_s2", "search_table"):
+        assert key in s
+    assert set(s["rms_body_acc_m_s2"]) == {"passive", "c1", "c2", "lqg"}
+    for name in ("c1", "c2", "lqg"):
+        assert s["designs"][name]["active_ratio"] <= 1.0
+        assert s["designs"][name]["active_constraint"].split(":")[0] in ("rms", "bump")
+
+
+def test_search_table_explains_every_candidate(paper_design):
+    table = paper_design.search_table
+    assert all(row["verdict"] for row in table)
+    for name in ("c1", "c2"):
+        rows = [r for r in table if r["design"] == name]
+        chosen = [r for r in rows if r["verdict"].startswith("CHOSEN")]
+        assert len(chosen) == 1
+        assert chosen[0]["rms_body_acc_m_s2"] == pytest.approx(
+            paper_design.linear_metrics[name]["rms"]["body_acc_m_s2"])
+        better = [r for r in rows if r.get("rms_body_acc_m_s2", math.inf)
+                  < chosen[0]["rms_body_acc_m_s2"]]
+        assert all(r["verdict"].startswith("rejected") for r in better)
+
+
+def test_search_and_bound_are_deterministic(paper_design):
+    d = paper_design
+    plant, v = d.plant, d.vehicle
+    scen = Scenarios(3.0, 0.05, 8.0, 30.0, 3.0, 1e-3)
+
+    def synth(weights, _backoff):
+        return central_controller(weighted_plant(plant, weights), math.inf, "l", "")[0], {}
+
+    def run():
+        r = search("l", synth, lambda c, b: assess(plant, c, v, scen, b), None,
+                   SearchSettings(0.01, 100.0, 0.5, 80), lambda _m: None)
+        return [row.row() for row in r.table]
+
+    assert run() == run()
+    a = lqg_bound(plant, 3.0, "", lambda _m: None)
+    b = lqg_bound(plant, 3.0, "", lambda _m: None)
+    np.testing.assert_array_equal(a.controller.A, b.controller.A)
+
+
+def test_search_without_a_feasible_start_names_the_least_violated_limit():
+    ctrl = ObserverController("x", -np.eye(1), np.zeros((1, 2)), np.zeros((1, 1)),
+                              np.zeros((1, 1)), np.zeros((1, 2)), "")
+
+    def synth(weights, _backoff):
+        return ctrl, {}
+
+    def never(_c, with_bump):
+        ratios = {"rms:stroke_m": 1.5 + (0.5 if with_bump else 0.0)}
+        return Assessment({"body_acc_m_s2": 1.0}, None, ratios)
+
+    with pytest.raises(SynthesisError, match=r"no weight choice.*least violated: rms:stroke_m"):
+        search("x", synth, never, None, SearchSettings(0.01, 100.0, 0.25, 100), lambda _m: None)

@@ -1,0 +1,157 @@
+"""Emission: deterministic text, compiling C that holds exactly the tables, stale detection,
+DBC/vehicle consistency checks."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from codegen import emit
+from codegen.protocol import DEFAULT_DBC, ProtocolError, load_protocol
+from codegen.vehicle import DEFAULT_VEHICLE, load_vehicle, parse_vehicle
+
+REPO = Path(__file__).resolve().parents[2]
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Werror"]
+DATE = re.compile(r"\b(Mon|Tue|Wed|Thu|Fri|Sat|Sun) (Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|"
+                  r"Dec)\b|\d{2}:\d{2}:\d{2}|\b20\d\d-\d\d-\d\d\b")
+
+
+@pytest.fixture(scope="module")
+def files(paper_result):
+    return emit.render(paper_result)
+
+
+def test_render_is_deterministic_and_has_no_timestamp(paper_result, files):
+    assert emit.render(paper_result) == files
+    assert set(files) == {"controller_tables.h", "controller_tables.c", "suspension.h",
+                          "suspension.c"}
+    for name, text in files.items():
+        assert not DATE.search(text), name
+        assert text.startswith("/* " + emit.BANNER_MARK), name
+        assert paper_result.vehicle.sha256 in text and paper_result.protocol.sha256 in text
+        assert "cantools 45.1.0" in text
+
+
+def test_header_constants(paper_result, files):
+    t = paper_result.quantized.tables
+    h = files["controller_tables.h"]
+    assert f"#define CTRL_NX {t.nx}\n" in h and "#define CTRL_NY 2\n" in h
+    assert "#define CTRL_SAMPLE_PERIOD_US 1000\n" in h
+    assert f"#define CTRL_FORCE_LIMIT_RAW {t.force_limit_raw}\n" in h
+    assert '#include "controller.h"' in h and "extern const ctrl_tables_t ctrl_tables;" in h
+
+
+HARNESS = r"""
+#include <inttypes.h>
+#include <stdio.h>
+#include "controller_tables.h"
+int main(void) {
+    const ctrl_tables_t *t = &ctrl_tables;
+    printf("%u %u %u %" PRId32 "\n", t->nx, t->ny, t->out_shift, t->force_limit_raw);
+    for (int j = 0; j < t->nx + t->ny; j++) printf("%" PRId32 " ", t->out_coef[j]);
+    printf("\n");
+    for (int j = 0; j < t->nx * (t->nx + t->ny + 1); j++) printf("%" PRId32 " ", t->state_coef[j]);
+    printf("\n");
+    for (int j = 0; j < t->nx; j++) printf("%u ", t->state_shift[j]);
+    printf("\n");
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_tables_compile_strictly_and_hold_the_python_tables(paper_result, files, tmp_path):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "harness.c").write_text(HARNESS)
+    exe = tmp_path / "harness"
+    subprocess.run(["gcc", *CFLAGS, "-I", str(REPO / "firmware" / "core"), "-I", str(tmp_path),
+                    str(tmp_path / "harness.c"), str(tmp_path / "controller_tables.c"), "-o",
+                    str(exe)], check=True, capture_output=True, text=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
+    t = paper_result.quantized.tables
+    assert out[0].split() == [str(t.nx), str(t.ny), str(t.out_shift), str(t.force_limit_raw)]
+    assert [int(v) for v in out[1].split()] == list(t.out_coef)
+    assert [int(v) for v in out[2].split()] == [c for row in t.state_coef for c in row]
+    assert [int(v) for v in out[3].split()] == list(t.state_shift)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_can_codecs_are_integer_only_and_compile(files, tmp_path):
+    """No float encode/decode; cantools 45.1 still declares the unused *_is_in_phys_range(double)
+    helpers even with floating_point_numbers=False, and nothing else uses floating point."""
+    for name in ("suspension.h", "suspension.c"):
+        (tmp_path / name).write_text(files[name])
+        assert not re.search(r"\w_(encode|decode)\((double|float)", files[name]), name
+        floats = [line for line in files[name].splitlines()
+                  if re.search(r"\b(double|float)\b", line)]
+        assert all("is_in_phys_range(double value)" in line for line in floats), name
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-c",
+                    str(tmp_path / "suspension.c"), "-o", str(tmp_path / "s.o")], check=True,
+                   capture_output=True, text=True)
+    assert "suspension_sensor_frame_pack" in files["suspension.h"]
+    assert "suspension_force_cmd_force_is_in_range" in files["suspension.h"]
+
+
+def test_write_and_stale(files, tmp_path):
+    out = tmp_path / "generated"
+    assert emit.write(out, files) == [f"{out / n}: missing" for n in sorted(files)]
+    assert emit.stale(out, files) == []
+    mtime = (out / "suspension.c").stat().st_mtime_ns
+    (out / "controller_tables.c").write_text(files["controller_tables.c"].replace("ctrl", "x"))
+    (out / "old.h").write_text(files["suspension.h"])           # once generated, now not
+    (out / "notes.txt").write_text("not ours")
+    report = emit.stale(out, files)
+    assert report == [f"{out / 'controller_tables.c'}: differs (" + report[0].split("(")[1],
+                      f"{out / 'old.h'}: no longer generated"]
+    emit.write(out, files)
+    assert emit.stale(out, files) == []
+    assert not (out / "old.h").exists() and (out / "notes.txt").exists()
+    assert (out / "suspension.c").stat().st_mtime_ns == mtime    # unchanged file not rewritten
+    assert not list(out.glob(".*.tmp"))
+
+
+def vehicle_with(replace: dict[str, str]):
+    text = DEFAULT_VEHICLE.read_text()
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new)
+    return parse_vehicle(text, Path("edited.toml"))
+
+
+@pytest.mark.parametrize(("old", "new", "fields"), [
+    ("full_scale_m_per_s2 = 40.0", "full_scale_m_per_s2 = 50.0",
+     ["[sensors.body_acceleration] full_scale_m_per_s2", "SensorFrame.BodyAcc"]),
+    ("full_scale_m = 0.1 ", "full_scale_m = 0.12 ",
+     ["[sensors.suspension_deflection] full_scale_m", "SensorFrame.SuspDefl"]),
+    ("sample_rate_hz = 1000.0", "sample_rate_hz = 2000.0",
+     ["[firmware] sample_rate_hz", "SensorFrame GenMsgCycleTime"]),
+    ("max_force_N = 1500.0", "max_force_N = 1400.0", ["[limits] max_force_N", "ForceCmd.Force"]),
+    ('dbc_signal = "BodyAcc"', 'dbc_signal = "BodyAccel"',
+     ["[sensors.body_acceleration] dbc_signal", "SensorFrame.BodyAccel"]),
+])
+def test_vehicle_dbc_disagreement_names_both_sides(old, new, fields):
+    with pytest.raises(ProtocolError) as err:
+        load_protocol(vehicle_with({old: new}))
+    for f in fields:
+        assert f in str(err.value)
+
+
+def test_protocol_scales_from_the_dbc():
+    p = load_protocol(load_vehicle())
+    assert p.input_scale == (1e-5, 0.002) and p.force_scale == 0.1
+    assert p.force_limit_raw == 15000 and p.input_limit_raw == 1 << 15
+
+
+def test_unreadable_dbc(tmp_path):
+    bad = tmp_path / "bad.dbc"
+    bad.write_text("BO_ 256 Broken: x\n")
+    with pytest.raises(ProtocolError, match="bad.dbc"):
+        load_protocol(load_vehicle(), bad)
+    with pytest.raises(ProtocolError, match="missing.dbc"):
+        load_protocol(load_vehicle(), tmp_path / "missing.dbc")
+    assert DEFAULT_DBC.exists()
