@@ -5,8 +5,8 @@ ride-comfort weight of ISO 2631-1:1997 (Annex A, W_k, vertical), without its ban
 high-pass and 100 Hz low-pass, which lie outside the quarter car's band and would only add states:
 
     W(s) = H_t(s) · H_s(s)
-    H_t(s) = (1 + s/ω3) / (1 + s/(Q4 ω4) + s²/ω4²)                    acceleration–velocity transition
-    H_s(s) = (ω5/ω6)² (1 + s/(Q5 ω5) + s²/ω5²) / (1 + s/(Q6 ω6) + s²/ω6²)  upward step
+    H_t(s) = (1 + s/ω3) / (1 + s/(Q4 ω4) + s²/ω4²)  (acceleration–velocity transition)
+    H_s(s) = (ω5/ω6)² (1 + s/(Q5 ω5) + s²/ω5²) / (1 + s/(Q6 ω6) + s²/ω6²)  (upward step)
 
 with f3 = f4 = 12.5 Hz, Q4 = 0.63, f5 = 2.37 Hz, Q5 = 0.91, f6 = 3.35 Hz, Q6 = 0.91 (ωi = 2π fi).
 |W| is about 0.5 below 2 Hz, 1.0–1.1 over 4–12.5 Hz (the band where people are most sensitive to

@@ -16,9 +16,12 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from codegen.analysis import (
+    QUANTITIES,
     Scenarios,
     assess,
     comfort_rms,
+    lyapunov_rms,
+    output_scales,
     passive_controller,
     spectral_abscissa,
 )
@@ -57,7 +60,7 @@ class DesignResult:
     search_table: list[dict]                       # every candidate tried and why kept/rejected
     linear_metrics: dict[str, dict]                # "passive", "c1", "c2", "lqg": rms & bump peaks
     searches: dict[str, dict]                      # per design: chosen weights, γ, active limit
-    checks: dict[str, object]                      # cross-checks (SLICOT, closed-loop norm, paper K)
+    checks: dict[str, object]                      # SLICOT, closed-loop norm, paper K, ...
 
     def summary(self) -> dict:
         """JSON-able summary for build/codegen/summary.json."""
@@ -107,12 +110,18 @@ def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceF
     return synthesise
 
 
-def paper_gain_check(plant: Plant) -> dict:
-    """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?"""
+def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
+    """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?
+    Where it does: the random-road RMS (SI) of that full-state feedback (no sensor noise)."""
     out = {}
     for sign, label in ((-1.0, "u=-Kx"), (1.0, "u=+Kx")):
-        abscissa = spectral_abscissa(plant.A + sign * plant.Bu @ PAPER_GAIN)
+        A = plant.A + sign * plant.Bu @ PAPER_GAIN
+        abscissa = spectral_abscissa(A)
         out[label] = {"max_real_pole": abscissa, "stable": abscissa < 0}
+        if abscissa < 0:
+            rms = lyapunov_rms(A, plant.Bw, plant.Cz + sign * plant.Dzu @ PAPER_GAIN, label)
+            out[label]["rms"] = dict(zip(QUANTITIES, map(float, rms * output_scales(vehicle)),
+                                         strict=True))
     return out
 
 
@@ -194,7 +203,7 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         "c1_weighted_closed_loop_norm": closed_loop_norm(
             gp_c1, c1.controller.A + c1.controller.Bu @ c1.controller.C, c1.controller.By,
             c1.controller.C),
-        "paper_gain": paper_gain_check(plant),
+        "paper_gain": paper_gain_check(plant, vehicle),
         "controller_fastest_pole_hz": {k: _fastest_pole_hz(c) for k, c in controllers.items()},
         "controller_spectral_abscissa": {k: c.spectral_abscissa()
                                          for k, c in controllers.items()},

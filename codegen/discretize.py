@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 STABILITY_MARGIN_MIN = 1e-6  # a discrete loop with spectral radius above 1 − this is refused
 
@@ -67,19 +68,6 @@ class DiscreteController:
     def nx(self) -> int:
         return self.A.shape[0]
 
-    def run(self, y: np.ndarray, force_limit: float) -> np.ndarray:
-        """Float run from x_0 = 0 over sensor samples ``y`` (N x 2, SI); the applied forces (N)."""
-        y = np.asarray(y, float)
-        x = np.zeros(self.nx)
-        u_out = np.empty(len(y))
-        c, d = self.C.ravel(), self.D.ravel()
-        e = self.E.ravel()
-        for k, yk in enumerate(y):
-            u = min(max(float(c @ x + d @ yk), -force_limit), force_limit)
-            x = self.A @ x + self.B @ yk + e * u
-            u_out[k] = u
-        return u_out
-
     def to_json(self) -> dict:
         """The design.json entry of this controller (lists of lists, SI)."""
         return {k: np.asarray(getattr(self, k)).tolist() for k in "ABCDE"} | {
@@ -108,7 +96,18 @@ def hold_equivalent(a: np.ndarray, b_tri: np.ndarray, b_zoh: np.ndarray, dt: flo
     m[:n, :n], m[:n, n:n + nt], m[:n, n + 2 * nt:] = a, b_tri, b_zoh
     m[n:n + nt, n + nt:n + 2 * nt] = np.eye(nt) / dt
     e = scipy.linalg.expm(m * dt)
-    return (e[:n, :n], e[:n, n:n + nt], e[:n, n + nt:n + 2 * nt], e[:n, n + 2 * nt:])
+    phi, gam1 = e[:n, :n], e[:n, n:n + nt]
+    gam2, gam_u = e[:n, n + nt:n + 2 * nt], e[:n, n + 2 * nt:]
+    # residuals of the integrals' identities: A Γ1 = (Φ − I) B, A Γ2 = Γ1/T − B, A Γu = (Φ − I) Bu
+    eye = np.eye(n)
+    for lhs, rhs in ((a @ gam1, (phi - eye) @ b_tri), (a @ gam2, gam1 / dt - b_tri),
+                     (a @ gam_u, (phi - eye) @ b_zoh)):
+        scale = np.linalg.norm(a) * max(np.linalg.norm(gam1), np.linalg.norm(gam_u), 1e-300) + \
+            np.linalg.norm(rhs)
+        if np.linalg.norm(lhs - rhs) > 1e-8 * scale:
+            raise DiscretizationError("hold equivalent: integral residual too large "
+                                      f"({np.linalg.norm(lhs - rhs) / scale:.3g})")
+    return phi, gam1, gam2, gam_u
 
 
 def controller_to_firmware(ctrl, dyu: np.ndarray, dt: float) -> DiscreteController:
@@ -152,9 +151,15 @@ class DiscretePlant:
 
 
 def plant_zoh(plant, dt: float) -> DiscretePlant:
-    """Exact ZOH of the plant's force and (held) disturbance inputs."""
+    """Exact ZOH of the plant's force and (held) disturbance inputs; shapes checked first."""
     a = np.asarray(plant.A, float)
     n = a.shape[0]
+    nw = np.asarray(plant.Bw).reshape(n, -1).shape[1]
+    for name, shape in (("Cy", (2, n)), ("Dyu", (2, 1)), ("Dyw", (2, nw)), ("Dzu", (
+            np.asarray(plant.Cz).shape[0], 1))):
+        if np.asarray(getattr(plant, name)).shape != shape:
+            raise DiscretizationError(f"plant {name}: must be {shape}, got "
+                                      f"{np.asarray(getattr(plant, name)).shape}")
     bu = np.asarray(plant.Bu, float).reshape(n, 1)
     bw = np.asarray(plant.Bw, float).reshape(n, -1)
     phi, gam = zoh(a, np.hstack([bu, bw]), dt)
@@ -219,6 +224,50 @@ def continuous_closed_loop(plant, ctrl) -> StateSpace:
     bcl = np.vstack([bw + bu @ ku, by @ dyw + bcu @ ku])
     ccl = np.hstack([cz, np.zeros((cz.shape[0], nc))]) + dzu @ lu
     return StateSpace(acl, bcl, ccl, dzu @ ku, None)
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of the sampled loop broken at the actuator (G = −u_cmd/u_applied).
+
+    ``vector`` = min_ω |1 + G(e^{jωT})|; it guarantees gain margins ``gain_down`` .. ``gain_up``
+    (1/(1 + v) .. 1/(1 − v)) and a phase margin of at least 2 arcsin(v/2) (``phase_deg``).
+    """
+
+    vector: float
+    freq_rad_s: float
+    gain_down: float
+    gain_up: float
+    phase_deg: float
+
+
+def loop_margins(dp: DiscretePlant, dc: DiscreteController, points: int = 4000) -> LoopMargins:
+    """Vector margin at the plant input on a log grid refined around its minimum.
+
+    Loop broken at the applied force u_a: x⁺ = Φ x + Γu u_a, p⁺ = u_a, y = Cy x + Dyu p,
+    xc⁺ = Ac xc + Bc y + Ec u_a, u_cmd = Cc xc + Dc y; G = −u_cmd/u_a.
+    """
+    n, nc = dp.A.shape[0], dc.nx
+    a = np.block([[dp.A, np.zeros((n, 1)), np.zeros((n, nc))],
+                  [np.zeros((1, n + 1 + nc))],
+                  [dc.B @ dp.Cy, dc.B @ dp.Dyu, dc.A]])
+    b = np.vstack([dp.Bu, np.ones((1, 1)), dc.E])
+    c = np.hstack([dc.D @ dp.Cy, dc.D @ dp.Dyu, dc.C])
+    eye = np.eye(a.shape[0])
+
+    def return_difference(w: float) -> float:
+        g = -(c @ np.linalg.solve(np.exp(1j * w * dp.dt) * eye - a, b))[0, 0]
+        return abs(1 + g)
+
+    grid = np.geomspace(1e-3, np.pi / dp.dt, points)
+    values = np.array([return_difference(w) for w in grid])
+    k = int(np.argmin(values))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
+    fine = scipy.optimize.minimize_scalar(return_difference, bounds=(lo, hi), method="bounded",
+                                          options={"xatol": 1e-9 * hi})
+    v, w = (fine.fun, fine.x) if fine.fun < values[k] else (values[k], grid[k])
+    return LoopMargins(float(v), float(w), 1 / (1 + v), 1 / (1 - v) if v < 1 else np.inf,
+                       float(np.degrees(2 * np.arcsin(min(v / 2, 1.0)))))
 
 
 def spectral_radius(ss: StateSpace) -> float:

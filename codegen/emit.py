@@ -57,10 +57,8 @@ def _rows(values, per_line: int, indent: str = "    ") -> str:
 def controller_tables(result: Result) -> tuple[str, str]:
     """controller_tables.h and .c for the firmware controller (docs/architecture.md)."""
     t, proof, v = result.quantized.tables, result.quantized.proof, result.vehicle
-    period_us = 1e6 / v.sample_rate_hz
-    if abs(period_us - round(period_us)) > 1e-9:
-        raise ValueError(f"{v.path.name}: [firmware] sample_rate_hz = {v.sample_rate_hz:g}: the "
-                         "sample period must be a whole number of microseconds")
+    # whole: protocol.load_protocol made it equal to the DBC's integer GenMsgCycleTime (ms)
+    period_us = round(1e6 / v.sample_rate_hz)
     name, real = result.firmware_controller, result.quantized.realization
     head = banner(result) + f"""/* Fixed-point tables of controller {name} ({real} realisation).
  * Inputs: y0 = {v.deflection_sensor.dbc_signal} counts of {t.input_scale[0]:g} m, y1 = \
@@ -74,7 +72,7 @@ def controller_tables(result: Result) -> tuple[str, str]:
 
 #define CTRL_NX {t.nx}
 #define CTRL_NY {t.ny}
-#define CTRL_SAMPLE_PERIOD_US {round(period_us)}
+#define CTRL_SAMPLE_PERIOD_US {period_us}
 #define CTRL_FORCE_LIMIT_RAW {t.force_limit_raw}
 
 extern const ctrl_tables_t ctrl_tables;

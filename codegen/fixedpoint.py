@@ -134,6 +134,8 @@ class FixedController:
     """Step the tables exactly as the C does; ``x`` (list of int) is the state, readable."""
 
     def __init__(self, tables: FixedTables) -> None:
+        if tables.ny != 2:
+            raise ValueError(f"tables: ny must be 2 for step(defl, acc), got {tables.ny}")
         self.tables = tables
         nx = tables.nx
         if tables.bounds is not None:
@@ -166,8 +168,6 @@ class FixedController:
         """One control period: raw sensor counts in, raw force count out."""
         t = self.tables
         y = (int(defl_raw), int(acc_raw))
-        if t.ny != 2:
-            raise ValueError(f"tables: ny must be 2 for step(defl, acc), got {t.ny}")
         for name, value in zip(("defl_raw", "acc_raw"), y, strict=True):
             if not INT16_MIN <= value <= INT16_MAX:
                 raise ValueError(f"{name}: must be an int16 count, got {value}")

@@ -30,7 +30,8 @@ def roughness(road_class: str) -> float:
     try:
         return ROAD_CLASSES[road_class]
     except KeyError:
-        raise ValueError(f"road class {road_class!r}: must be one of {sorted(ROAD_CLASSES)}") from None
+        raise ValueError(f"road class {road_class!r}: must be one of {sorted(ROAD_CLASSES)}"
+                         ) from None
 
 
 def road_coefficients(road_class: str, speed: float, n0: float, nc: float) -> tuple[float, float]:

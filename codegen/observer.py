@@ -32,7 +32,8 @@ class ObserverController:
         for key, shape in expected.items():
             value = getattr(self, key)
             if value.shape != shape:
-                raise ValueError(f"controller {self.name}: {key} must be {shape}, got {value.shape}")
+                raise ValueError(f"controller {self.name}: {key} must be {shape}, "
+                                 f"got {value.shape}")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"controller {self.name}: {key} is not finite")
 

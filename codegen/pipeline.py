@@ -34,6 +34,7 @@ class LoopCheck:
     hinf_continuous: float
     rms: tuple[float, ...]
     rms_continuous: tuple[float, ...]
+    margins: dz.LoopMargins
 
     @property
     def margin(self) -> float:
@@ -77,8 +78,8 @@ def check_loop(dp: dz.DiscretePlant, dc: dz.DiscreteController, plant, ctrl) -> 
         cc = dz.continuous_closed_loop(plant, ctrl)
         hinf_c = dz.hinf_norm(cc)[0]
         rms_c = tuple(float(v) for v in dz.rms_per_output(cc))
-    return LoopCheck(rho, hinf, freq, float(hinf_c), tuple(float(v) for v in
-                                                            dz.rms_per_output(cl)), rms_c)
+    return LoopCheck(rho, hinf, freq, float(hinf_c),
+                     tuple(float(v) for v in dz.rms_per_output(cl)), rms_c, dz.loop_margins(dp, dc))
 
 
 def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = None,

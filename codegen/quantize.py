@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from codegen.discretize import DiscreteController
 from codegen.fixedpoint import INT32_MAX, INT64_MAX, MAX_SHIFT, Bounds, FixedTables
@@ -131,6 +132,8 @@ class Proof:
     l1_steps: int
     rounding_error_raw: float           # ½ + ½ Σ_t |C_q A_qᵗ| 1
     coefficient_error_raw: float        # ℓ1 of (quantised − float) over the full input range
+    rounding_rms_raw: float             # noise model: independent uniform roundings, var 1/12
+
     @property
     def error_bound_raw(self) -> float:
         """Promised |u_fixed − u_float| (force counts) for the same y and applied-force input."""
@@ -182,12 +185,7 @@ def quantize(dc: DiscreteController, input_scale, force_scale: float, force_limi
         shifts.append(s)
         accs.append(acc)
 
-    qa = np.array([np.ldexp(np.array(r[:nx], float), -s) for r, s in zip(rows, shifts,
-                                                                         strict=True)])
-    qg = np.array([np.ldexp(np.array(r[nx:], float), -s) for r, s in zip(rows, shifts,
-                                                                         strict=True)])
-    qc = np.ldexp(np.array(out_coef[:nx], float), -out_shift)[None, :]
-    qh = np.ldexp(np.array(out_coef[nx:], float), -out_shift)[None, :]
+    qa, qg, qc, qh = raw_matrices(rows, shifts, out_coef, out_shift)
 
     driven = l1_rows(qa, qg, w_raw)
     rounding = l1_rows(qa, np.eye(nx), np.full(nx, 0.5))
@@ -201,6 +199,11 @@ def quantize(dc: DiscreteController, input_scale, force_scale: float, force_limi
     diff = l1_rows(np.block([[qa, np.zeros((nx, nx))], [np.zeros((nx, nx)), a]]),
                    np.vstack([qg, g]), w_raw, np.hstack([qc, -c])).rows[0]
     diff += float(np.abs(qh - h).ravel() @ w_raw[:ny])
+    # the usual estimate next to the worst case: P = A_q P A_qᵀ + I/12, var = C_q P C_qᵀ + 1/12
+    p = scipy.linalg.solve_discrete_lyapunov(qa, np.eye(nx) / 12)
+    if np.linalg.norm(qa @ p @ qa.T - p + np.eye(nx) / 12) > 1e-9 * np.linalg.norm(p):
+        raise QuantizationError("rounding noise: Lyapunov residual too large")
+    rounding_rms = math.sqrt(float((qc @ p @ qc.T)[0, 0]) + 1 / 12)
     proof = Proof(
         state_bound=tuple(float(b) for b in state_bound),
         state_headroom_bits=tuple(math.log2(INT32_MAX / b) for b in state_bound),
@@ -210,6 +213,7 @@ def quantize(dc: DiscreteController, input_scale, force_scale: float, force_limi
         l1_steps=max(driven.steps, rounding.steps),
         rounding_error_raw=float(round_out),
         coefficient_error_raw=float(diff) * (1 + BOUND_MARGIN),
+        rounding_rms_raw=rounding_rms,
     )
     tables = FixedTables(
         nx=nx, ny=ny, out_coef=tuple(out_coef), out_shift=out_shift, state_coef=tuple(rows),
@@ -222,25 +226,30 @@ def quantize(dc: DiscreteController, input_scale, force_scale: float, force_limi
     return Quantized(tables, proof, dc.name, float_raw)
 
 
+def raw_matrices(state_coef, state_shift, out_coef, out_shift
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The exact real matrices of the tables in counts: x⁺ = A_q x + G_q [y; u] (+ rounding),
+    u_unsat = C_q x + H_q y (+ rounding), every coefficient divided by its row's 2^shift."""
+    rows = np.array([np.ldexp(np.array(r, float), -s) for r, s in zip(state_coef, state_shift,
+                                                                      strict=True)])
+    nx = rows.shape[0]
+    out = np.ldexp(np.array(out_coef, float), -out_shift)[None, :]
+    return rows[:, :nx], rows[:, nx:], out[:, :nx], out[:, nx:]
+
+
 def tables_to_controller(t: FixedTables, dt: float, name: str = "fixed") -> DiscreteController:
     """The linear map the tables implement (rounding ignored), in SI inputs, output and states.
 
-    With row coefficients divided by 2^s and states ξ = 2^e x (``state_scale``):
+    With the raw matrices of :func:`raw_matrices` and states ξ = 2^e x (``state_scale``):
     A = S A_q S⁻¹, B = S B_q / iy, E = S E_q / fs, C = fs C_q S⁻¹, D = fs D_q / iy.
     """
-    nx, ny = t.nx, t.ny
-    rows = np.array([np.ldexp(np.array(r, float), -s) for r, s in zip(t.state_coef,
-                                                                      t.state_shift,
-                                                                      strict=True)]).reshape(
-        nx, nx + ny + 1)
-    out = np.ldexp(np.array(t.out_coef, float), -t.out_shift)
+    qa, qg, qc, qh = raw_matrices(t.state_coef, t.state_shift, t.out_coef, t.out_shift)
     iy = np.asarray(t.input_scale)
-    sc = np.asarray(t.state_scale if t.state_scale else np.ones(nx), float)
+    sc = np.asarray(t.state_scale if t.state_scale else np.ones(t.nx), float)
     return DiscreteController(
-        name, sc[:, None] * rows[:, :nx] / sc[None, :],
-        sc[:, None] * rows[:, nx:nx + ny] / iy[None, :],
-        t.force_scale * out[None, :nx] / sc[None, :], t.force_scale * out[None, nx:] / iy[None, :],
-        sc[:, None] * rows[:, nx + ny:] / t.force_scale, dt)
+        name, sc[:, None] * qa / sc[None, :], sc[:, None] * qg[:, :t.ny] / iy[None, :],
+        t.force_scale * qc / sc[None, :], t.force_scale * qh / iy[None, :],
+        sc[:, None] * qg[:, t.ny:] / t.force_scale, dt)
 
 
 def best_realization(realizations: list[DiscreteController], input_scale, force_scale: float,

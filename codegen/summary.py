@@ -38,6 +38,10 @@ def _loop(loop: LoopCheck) -> dict:
         "rms": dict(zip(OUTPUT_NAMES, loop.rms, strict=False)),
         "rms_continuous": None if math.isnan(loop.rms_continuous[0]) else dict(
             zip(OUTPUT_NAMES, loop.rms_continuous, strict=False)),
+        "actuator_vector_margin": loop.margins.vector,
+        "actuator_vector_margin_freq_rad_s": loop.margins.freq_rad_s,
+        "guaranteed_gain_margin": [loop.margins.gain_down, loop.margins.gain_up],
+        "guaranteed_phase_margin_deg": loop.margins.phase_deg,
     }
 
 
@@ -74,7 +78,8 @@ def summary(result: Result) -> dict:
         "l1_steps": q.proof.l1_steps,
         "error_bound_N": {"rounding": q.proof.rounding_error_raw * t.force_scale,
                           "coefficients": q.proof.coefficient_error_raw * t.force_scale,
-                          "total": result.promise_N},
+                          "total": result.promise_N,
+                          "rounding_rms_noise_model": q.proof.rounding_rms_raw * t.force_scale},
         "measured_error_N": {n: c.max_error_N for n, c in result.comparisons.items()},
     }
 
@@ -89,16 +94,18 @@ def table(s: dict) -> str:
             lines.append(f"  {key:<20} {d[key]}")
     if "weights" in d:
         lines.append(f"  {'weights':<20} {json.dumps(d['weights'])}")
-    lines.append(f"  {'loop':<8}{'max|λ|':>12}{'margin':>12}{'H∞ disc':>10}{'H∞ cont':>10}"
-                 f"{'acc RMS':>10}{'(cont)':>10}")
+    lines.append(f"  {'loop':<10}{'max|λ|':>10}{'1-max|λ|':>10}{'H∞ disc':>9}{'H∞ cont':>9}"
+                 f"{'acc RMS':>9}{'(cont)':>9}{'vec.marg':>9}{'PM≥':>6}")
     loops = dict(s["discrete_loops"], quantised=s["quantised_loop"])
     for name, lp in loops.items():
         hc = lp["hinf_continuous"]
         rc = lp["rms_continuous"]
-        lines.append(f"  {name:<8}{lp['spectral_radius']:>12.7f}{lp['stability_margin']:>12.3e}"
-                     f"{lp['hinf']:>10.4f}{'' if hc is None else f'{hc:.4f}':>10}"
-                     f"{lp['rms']['body_acc']:>10.4f}"
-                     f"{'' if rc is None else format(rc['body_acc'], '.4f'):>10}")
+        lines.append(f"  {name:<10}{lp['spectral_radius']:>10.7f}{lp['stability_margin']:>10.2e}"
+                     f"{lp['hinf']:>9.4f}{'' if hc is None else f'{hc:.4f}':>9}"
+                     f"{lp['rms']['body_acc']:>9.4f}"
+                     f"{'' if rc is None else format(rc['body_acc'], '.4f'):>9}"
+                     f"{lp['actuator_vector_margin']:>9.3f}"
+                     f"{lp['guaranteed_phase_margin_deg']:>5.0f}°")
     lines.append(f"  quantised H∞ change {100 * s['quantised_hinf_rel_change']:.5f} %")
     lines.append(f"  {'state':<6}{'Q format':>10}{'bound':>14}{'headroom':>10}{'shift':>7}")
     for i, st in enumerate(s["states"]):
@@ -108,6 +115,7 @@ def table(s: dict) -> str:
                  f"out_shift {s['out_shift']}")
     e = s["error_bound_N"]
     lines.append(f"  |fixed - float| bound {e['total']:.4f} N (rounding {e['rounding']:.4f}, "
-                 f"coefficients {e['coefficients']:.4f}); measured " +
+                 f"coefficients {e['coefficients']:.4f}); rounding-noise RMS "
+                 f"{e['rounding_rms_noise_model']:.4f} N; measured max " +
                  ", ".join(f"{n} {v:.4f}" for n, v in s["measured_error_N"].items()))
     return "\n".join(lines)

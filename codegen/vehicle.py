@@ -1,8 +1,9 @@
 """Vehicle file: load, validate and expose the parameters every part of the tool chain uses.
 
 The vehicle file is TOML (see ``codegen/vehicles/paper.toml``). Every value is checked before any
-model is built or any equation solved; a failure raises :class:`VehicleFileError` whose message names
-the file, the field and the rule, e.g. ``paper.toml: [vehicle] sprung_mass_kg: must be > 0, got -3``.
+model is built or any equation solved; a failure raises :class:`VehicleFileError` whose message
+names the file, the field and the rule, e.g.
+``paper.toml: [vehicle] sprung_mass_kg: must be > 0, got -3.0``.
 """
 
 from __future__ import annotations
@@ -224,7 +225,7 @@ def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
         if not (math.isfinite(item) and 0 < item <= 10):
             raise _fail(path, where, "every entry must be > 0 and <= 10 (fraction above "
                         "gamma_opt)", item)
-    if any(prev >= nxt for prev, nxt in zip(backoffs, backoffs[1:])):
+    if any(prev >= nxt for prev, nxt in zip(backoffs, backoffs[1:], strict=False)):
         raise _fail(path, where, "must be strictly increasing", backoffs)
     out["gamma_backoffs"] = [float(b) for b in backoffs]
     return out

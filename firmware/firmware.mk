@@ -6,8 +6,6 @@ FW_GEN_DIR   ?= firmware/generated
 FW_CC        ?= gcc
 FW_WARN      := -std=c99 -Wall -Wextra -Wconversion -Werror
 FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
-# extra flags for the generated cantools codec only (empty: it passes FW_WARN as generated)
-FW_CODEC_FLAGS ?=
 # |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
 # tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
 FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
@@ -32,56 +30,67 @@ FW_OUT       := $(BUILD)/firmware
 
 firmware: $(FW_OUT)/suspension-ecu
 
-# $(1): output, $(2): flags, $(3): sources. The codec is compiled on its own so that only it gets
-# FW_CODEC_FLAGS.
+# Which copy of the generated files the binaries were built from: switching FW_GEN_DIR rebuilds.
+FW_GEN_STAMP = $(FW_OUT)/gen-dir.$(subst /,_,$(FW_GEN_DIR))
+$(FW_GEN_STAMP):
+	@mkdir -p $(@D) && rm -f $(FW_OUT)/gen-dir.* && touch $@
+
+# $(1): output, $(2): flags, $(3): sources. One compiler run, no intermediate files (the working
+# tree is shared: concurrent builds must not step on each other's objects).
 define fw_link
 	@mkdir -p $(dir $(1))
-	$(FW_CC) $(FW_WARN) $(2) $(FW_CODEC_FLAGS) $(FW_INC) -c $(FW_CODEC_SRC) -o $(1).codec.o
-	$(FW_CC) $(FW_WARN) $(2) $(FW_INC) -Itests/firmware -Ifirmware/ports/linux $(3) $(1).codec.o -o $(1) -lm
-	@rm -f $(1).codec.o
+	$(FW_CC) $(FW_WARN) $(2) $(FW_INC) $(3) -o $(1)
 endef
+FW_PORT_FLAGS := -Ifirmware/ports/linux
+FW_TEST_FLAGS := -Itests/firmware -lm
 
 # Generated files are committed; a missing one means codegen has not been run.
 $(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR):
 	@echo "firmware: $@ is missing; run \`make regen\` (python -m codegen writes it)" >&2; exit 1
 
-$(FW_OUT)/suspension-ecu: $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_LINUX_SRC) $(FW_LINUX_HDR) \
-                          $(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR)
-	$(call fw_link,$@,-O2,$(FW_CORE_SRC) $(FW_LINUX_SRC) $(FW_GEN_SRC))
+FW_ALL_GEN   = $(FW_GEN_STAMP) $(FW_GEN_SRC) $(FW_CODEC_SRC) $(FW_GEN_HDR)
+FW_PORT_DEPS = $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_LINUX_SRC) $(FW_LINUX_HDR)
+FW_PORT_SRCS = $(FW_CORE_SRC) $(FW_LINUX_SRC) $(FW_GEN_SRC) $(FW_CODEC_SRC)
+FW_TEST_DEPS = $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_TEST_SRC) $(FW_TEST_HDR)
+FW_TEST_SRCS = $(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC) $(FW_CODEC_SRC)
 
-FW_TEST_DEPS = $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_TEST_SRC) $(FW_TEST_HDR) $(FW_GEN_SRC) \
-               $(FW_CODEC_SRC) $(FW_GEN_HDR)
+$(FW_OUT)/suspension-ecu: $(FW_PORT_DEPS)
+	$(call fw_link,$@,-O2 $(FW_PORT_FLAGS),$(FW_PORT_SRCS))
+
+# The executable under the sanitizers, for its command-line and interface error paths.
+$(FW_OUT)/tests/suspension-ecu-san: $(FW_PORT_DEPS)
+	$(call fw_link,$@,$(FW_SAN) $(FW_PORT_FLAGS),$(FW_PORT_SRCS))
 
 $(FW_OUT)/tests/fw-tests: $(FW_TEST_DEPS)
-	$(call fw_link,$@,-O2,$(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC))
+	$(call fw_link,$@,-O2 $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
 
 $(FW_OUT)/tests/fw-tests-san: $(FW_TEST_DEPS)
-	$(call fw_link,$@,$(FW_SAN),$(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC))
+	$(call fw_link,$@,$(FW_SAN) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
 
 # Unit tests and golden vectors, plain (-O2) and under ASan+UBSan; then the executable's
-# command-line and interface error paths (pytest).
+# command-line and interface error paths (pytest), plain and under the sanitizers.
 test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-tests-san \
-               $(FW_OUT)/suspension-ecu $(VENV_STAMP)
+               $(FW_OUT)/suspension-ecu $(FW_OUT)/tests/suspension-ecu-san $(VENV_STAMP)
 	bound=$(FW_FLOAT_BOUND_N) && \
 	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
 	    $(FW_GOLDEN_CSVS) && \
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS)
 	FW_ECU=$(FW_OUT)/suspension-ecu $(PY) -m pytest -q tests/firmware
+	FW_ECU=$(FW_OUT)/tests/suspension-ecu-san $(PY) -m pytest -q tests/firmware/test_ecu_cli.py
 
-$(FW_OUT)/bench/fw-bench: tests/firmware/bench_main.c tests/firmware/mock_hal.c \
-                          tests/firmware/frames.c $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_GEN_SRC) \
-                          $(FW_CODEC_SRC) $(FW_GEN_HDR)
-	$(call fw_link,$@,-O2 -g,tests/firmware/bench_main.c tests/firmware/mock_hal.c tests/firmware/frames.c $(FW_CORE_SRC) $(FW_GEN_SRC))
+FW_BENCH_SRC := $(addprefix tests/firmware/,bench_main.c mock_hal.c frames.c)
+$(FW_OUT)/bench/fw-bench: $(FW_ALL_GEN) $(FW_BENCH_SRC) $(FW_TEST_HDR) $(FW_CORE_SRC) $(FW_CORE_HDR)
+	$(call fw_link,$@,-O2 -g $(FW_TEST_FLAGS),$(FW_BENCH_SRC) $(FW_CORE_SRC) $(FW_GEN_SRC) \
+	    $(FW_CODEC_SRC))
 
 # Call graphs with frame sizes of the core and the codec as built for the executable (-O2).
 FW_STACK_DIR = $(FW_OUT)/bench/stack
-$(FW_STACK_DIR)/.done: $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_CODEC_SRC) $(FW_GEN_HDR)
+$(FW_STACK_DIR)/.done: $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR)
 	@rm -rf $(FW_STACK_DIR) && mkdir -p $(FW_STACK_DIR)
-	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) -O2 -fcallgraph-info=su $(FW_CODEC_FLAGS) \
-	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) -c $(abspath $(FW_CODEC_SRC))
 	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) -O2 -fcallgraph-info=su \
-	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) -c $(abspath $(FW_CORE_SRC))
+	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) \
+	    -c $(abspath $(FW_CORE_SRC) $(FW_CODEC_SRC))
 	@touch $@
 
 # Instructions per control step on the host (callgrind), worst-case stack, golden-run errors.

@@ -18,7 +18,8 @@ typedef enum {
     E2E_WRONG_SEQUENCE,  /* delta > 3, or a counter outside 0..14 */
     E2E_REPEATED,        /* delta 0 */
     E2E_WRONG_CRC,       /* CRC mismatch or a length other than 8 */
-    E2E_NO_NEW_DATA,     /* nothing received for a period (set by the caller, never by the check) */
+    E2E_NO_NEW_DATA,     /* nothing received in a period: never returned by e2e_check; the ECU
+                          * reports such a period to the supervisor as SUP_PERIOD_NO_FRAME */
     E2E_INITIAL          /* first frame accepted after e2e_receiver_reset() */
 } e2e_status_t;
 

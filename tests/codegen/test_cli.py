@@ -60,6 +60,24 @@ def test_missing_vehicle_file(tmp_path, capsys):
     assert "nope.toml" in capsys.readouterr().err
 
 
+def test_missing_dbc_file(tmp_path, capsys):
+    assert cli.main(["--dbc", str(tmp_path / "nope.dbc"), "--out", str(tmp_path / "o")]) == 2
+    assert "nope.dbc" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_golden_cli_writes_the_csv_files(tmp_path, reuse_design):
+    from codegen import golden
+
+    assert golden.main(["--out", str(tmp_path), "--quiet"]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["random_int16.csv", "random_road.csv", "saturating.csv",
+                     "square_fullscale.csv", "step.csv"]
+    lines = (tmp_path / "step.csv").read_text().splitlines()
+    assert lines[0] == "defl_raw,acc_raw,force_raw,force_float_N" and len(lines) == 2001
+    assert golden.main(["--vehicle", str(tmp_path / "none.toml"), "--out", str(tmp_path)]) == 2
+
+
 def test_bad_option_is_a_usage_error():
     with pytest.raises(SystemExit) as err:
         cli.main(["--controller", "c9"])

@@ -119,6 +119,10 @@ def test_paper_gain_check(paper_design):
     assert check["u=-Kx"]["stable"] and not check["u=+Kx"]["stable"]
     A = paper_design.plant.A - paper_design.plant.Bu @ PAPER_GAIN
     assert np.max(np.linalg.eigvals(A).real) == pytest.approx(check["u=-Kx"]["max_real_pole"])
+    # stable, but worse than passive on the design road (docs/design.md, "Where the paper differs")
+    rms = check["u=-Kx"]["rms"]
+    assert rms["body_acc_m_s2"] > paper_design.linear_metrics["passive"]["rms"]["body_acc_m_s2"]
+    assert 3 * rms["tire_load_N"] > paper_design.vehicle.static_load
 
 
 def test_summary_is_json_and_has_the_closing_figures(paper_design):
@@ -180,3 +184,13 @@ def test_search_without_a_feasible_start_names_the_least_violated_limit():
 
     with pytest.raises(SynthesisError, match=r"no weight choice.*least violated: rms:stroke_m"):
         search("x", synth, never, None, SearchSettings(0.01, 100.0, 0.25, 100), lambda _m: None)
+
+
+def test_c2_weight_is_iso_2631_wk():
+    """|W(f)| against ISO 2631-1:1997 Table 3 (W_k) where its band limits do not matter."""
+    from codegen.c2 import comfort_weight
+
+    table = {2.0: 0.531, 4.0: 0.967, 5.0: 1.039, 6.3: 1.054, 8.0: 1.036, 10.0: 0.988,
+             12.5: 0.902, 20.0: 0.636}
+    gains = comfort_weight().gain(np.array(list(table)))
+    np.testing.assert_allclose(gains, list(table.values()), rtol=1.5e-2)

@@ -134,3 +134,39 @@ def test_closed_loop_matches_time_simulation(paper_result):
         np.testing.assert_allclose(z_ss, z, rtol=1e-9, atol=1e-12)
         s = cl.A @ s + cl.B @ wk
         x, xc, p = dp.A @ x + dp.Bu[:, 0] * u + dp.Bw @ wk, dc.A @ xc + dc.B @ y + dc.E[:, 0] * u, u
+
+
+@pytest.mark.parametrize("name", ["c1", "c2", "lqg"])
+def test_actuator_vector_margin_matches_the_continuous_loop(paper_result, paper_design, name):
+    """min |1 + G| with the loop broken at the actuator: sampled (FOH/ZOH) vs continuous, up
+    to 100 rad/s; above, the sampled loop may dip lower (C2 does, at the Nyquist frequency)."""
+    p, c = paper_design.plant, paper_design.controllers[name]
+
+    def return_difference(w):
+        s = 1j * w
+        yp = p.Cy @ np.linalg.solve(s * np.eye(p.nx) - p.A, p.Bu)
+        xc = np.linalg.solve(s * np.eye(c.nx) - c.A, c.By @ yp + c.Bu)
+        return abs(1 - (c.C @ xc + c.Dy @ yp)[0, 0])
+
+    grid = np.geomspace(1e-3, 100.0, 3000)
+    continuous = min(return_difference(w) for w in grid)
+    m = paper_result.loops[name].margins
+    assert m.vector <= continuous * 1.02 + 2e-3   # sampling can only add high-frequency dips
+    if m.freq_rad_s < 100.0:
+        assert m.vector == pytest.approx(continuous, rel=0.02, abs=2e-3)
+    assert m.gain_down < 1 < m.gain_up and m.phase_deg > 0
+
+
+def test_vector_margin_predicts_the_gain_that_destabilises(paper_result):
+    """At a real-axis minimum (1 + G = v) the loop goes unstable for actuator gain 1/(1 − v)."""
+    dp = paper_result.plant
+    dc = paper_result.discrete["lqg"]
+    m = paper_result.loops["lqg"].margins
+    if m.freq_rad_s > 1e-2:
+        pytest.skip("the LQG minimum is not at DC for this design")
+
+    def radius(k):
+        scaled = dz.DiscreteController("k", dc.A, dc.B, k * dc.C, k * dc.D, dc.E, dc.dt)
+        return dz.spectral_radius(dz.discrete_closed_loop(dp, scaled))
+
+    assert radius(0.99 * m.gain_up) < 1 < radius(1.01 * m.gain_up)

@@ -15,6 +15,7 @@ from codegen.quantize import (
     l1_rows,
     quantize,
     quantize_row,
+    raw_matrices,
     tables_to_controller,
 )
 
@@ -91,33 +92,40 @@ def test_paper_proof_and_headroom(paper_result):
 
 
 def test_paper_state_bound_is_tight(paper_result):
-    """The ℓ1-worst input (sign of the impulse response, u free) drives the linear raw model
-    to within 1 % of the proven bound, and never above it."""
+    """The ℓ1-worst input (sign of the impulse response, u free) drives the quantised linear
+    model to within 0.1 % of the proven bound without rounding, and never above the bound."""
     q = paper_result.quantized
-    dc = q.float_raw
-    nx, n = dc.nx, 60_000
-    g = np.hstack([dc.B, dc.E])
-    w = np.array([1 << 15, 1 << 15, q.tables.force_limit_raw], float)
+    t = q.tables
+    qa, qg, _, _ = raw_matrices(t.state_coef, t.state_shift, t.out_coef, t.out_shift)
+    w = np.array([1 << 15, 1 << 15, t.force_limit_raw], float)
     i = int(np.argmax(q.proof.state_bound))
-    h, y = np.empty((n, 3)), g.copy()
-    for t in range(n):
-        h[t], y = y[i], dc.A @ y
+    n = 60_000
+    h, y = np.empty((n, 3)), qg.copy()
+    for k in range(n):
+        h[k], y = y[i], qa @ y
     x_end = float(np.sum(np.abs(h) * w))       # |x_i| at step n for w_k = sign(h_{n-1-k}) w
+    rounding = l1_rows(qa, np.eye(t.nx), np.full(t.nx, 0.5)).rows[i]
     assert x_end <= q.proof.state_bound[i]
-    assert x_end >= 0.99 * (q.proof.state_bound[i] - l1_rows(
-        dc.A, np.eye(nx), np.full(nx, 0.5)).rows[i]) * (1 - 1e-3)
+    assert x_end >= 0.999 * (q.proof.state_bound[i] / (1 + 1e-6) - rounding)
 
 
 def test_tables_implement_the_float_controller(paper_result):
-    """Markov parameters of the quantised tables (SI) match the float discrete controller."""
+    """Frequency responses of the quantised tables (SI) and the float discrete controller agree
+    to 0.1 % of the float gain's peak, inputs y and u."""
     fixed = tables_to_controller(paper_result.quantized.tables, paper_result.vehicle.dt)
     flt = paper_result.discrete[paper_result.firmware_controller]
-    gf, gq = np.hstack([flt.B, flt.E]), np.hstack([fixed.B, fixed.E])
-    np.testing.assert_allclose(fixed.D, flt.D, rtol=1e-6, atol=1e-9 * np.max(np.abs(flt.D)) + 1e-12)
-    for _ in range(50):
-        ref = flt.C @ gf
-        np.testing.assert_allclose(fixed.C @ gq, ref, rtol=1e-4, atol=1e-6 * np.max(np.abs(ref)))
-        gf, gq = flt.A @ gf, fixed.A @ gq
+    dt = paper_result.vehicle.dt
+
+    def response(c, w):
+        z = np.exp(1j * w * dt)
+        g = c.C @ np.linalg.solve(z * np.eye(c.nx) - c.A, np.hstack([c.B, c.E]))
+        return g + np.hstack([c.D, np.zeros((1, 1))])
+
+    grid = np.geomspace(1e-2, np.pi / dt, 300)
+    gf = np.array([response(flt, w) for w in grid])
+    gq = np.array([response(fixed, w) for w in grid])
+    peak = np.max(np.abs(gf), axis=0)
+    assert np.all(np.abs(gq - gf) <= 1e-3 * peak)
 
 
 def test_quantised_loop_within_one_percent(paper_result):
@@ -144,5 +152,8 @@ def test_measured_errors_within_the_promise(paper_result):
     promise = paper_result.promise_N
     for comp in paper_result.comparisons.values():
         assert comp.max_error_N <= promise, comp.name
-    # the random-road run is far inside the worst case: the step is unsaturated, all rounding
-    assert paper_result.comparisons["random_road"].max_error_N < 1.0
+    # the worst case is far from typical: step and random road stay within 8 σ of the
+    # rounding-noise model (independent uniform roundings), well under 1 N
+    sigma = paper_result.quantized.proof.rounding_rms_raw * paper_result.protocol.force_scale
+    for name in ("step", "random_road"):
+        assert paper_result.comparisons[name].max_error_N <= min(8 * sigma, 1.0), name

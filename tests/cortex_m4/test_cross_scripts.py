@@ -64,8 +64,10 @@ def test_count_calls_nested_and_exact():
     sites = {0x104: 0x108, 0x206: 0x208}
     trace = [0x100, 0x104, 0x200, 0x202, 0x204, 0x206, 0x300, 0x302, 0x208, 0x20A, 0x108,
              0x10C, 0x104, 0x200, 0x202, 0x204, 0x206, 0x300, 0x302, 0x208, 0x20A, 0x108]
-    counts = bench_cross.count_calls(trace, entries, sites)
-    assert counts == {"f": [8, 8], "g": [2, 2]}
+    names = {0x100: "caller", 0x200: "f", 0x300: "g"}
+    counts = bench_cross.count_calls(trace, entries, sites, lambda pc: names[pc & ~0xFF])
+    assert counts.per_call == {"f": [8, 8], "g": [2, 2]}
+    assert counts.by_function == {"f": {"f": 12, "g": 4}, "g": {"g": 4}}
 
 
 def test_count_calls_rejects_tail_call_and_unfinished_call():
@@ -104,6 +106,10 @@ config = sys.argv[sys.argv.index("-semihosting-config") + 1]
 args = [part[4:] for part in config.split(",") if part.startswith("arg=")]
 if args[0] == "target-checks":
     print("ok   startup\\n2 passed, 0 failed")
+    sys.exit(0)
+if args[0] == "fw-tests":
+    assert args[1:3] == ["--float-bound-N", "0.5"], args
+    print("ok   suite\\nok   golden\\n2 passed, 0 failed")
     sys.exit(0)
 with open(args[1], "w") as out:
     for golden in args[2:]:
@@ -234,3 +240,13 @@ def test_harness_leaves_no_output_after_bad_input(run, tmp_path):
     assert code == 0
     lines = out.read_text().splitlines()
     assert lines[0] == f"# {good}" and lines[1].startswith("0 0 T 200#") and len(lines) == 2
+
+
+def test_main_unit_tests_need_a_float_bound(fakes):
+    assert cross_test.main(fakes + ["--unit-tests", fakes[fakes.index("--target") + 1]]) == 2
+
+
+def test_main_counts_the_unit_test_run(fakes, capsys):
+    elf = fakes[fakes.index("--target") + 1]
+    assert cross_test.main(fakes + ["--unit-tests", elf, "--float-bound-N", "0.5"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "7 passed, 0 failed"

@@ -48,7 +48,10 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     frames = result["frames"]
     assert (frames["sent"], frames["received"], frames["lost"], frames["e2e_errors"],
             frames["stale"]) == (n, n, 0, 0, 0)
-    assert frames["status_received"] == n // 10
+    # EcuStatus follows the answer to every 10th frame; the last one comes after the last answer
+    # the run waits for, so a run of n steps sees (n - 1) // 10 of them.
+    n_status = (n - 1) // 10
+    assert frames["status_received"] == n_status
     status = result["ecu_status"]
     # Loop overruns (bit 4) are the ECU's own step time on this CPU, not a protocol fault.
     assert status["mode"] == "ACTIVE" and status["fault_flags"] & ~0x10 == 0, status
@@ -60,7 +63,7 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     # The log has every frame, in candump format, and cantools reads it back.
     db = load_protocol()
     parsed = [frame for _, frame in Parser(log.open()).iterlines() if frame is not None]
-    assert len(parsed) == 2 * n + n // 10
+    assert len(parsed) == 2 * n + n_status
     forces = [f for f in parsed if f.frame_id == 0x200]
     assert len(forces) == n and all(f.data[0] == frame_crc(0x200, f.data) for f in forces)
     logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
@@ -68,5 +71,5 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
         assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
     decoded = subprocess.run(["cantools", "decode", str(DBC_PATH)], stdin=log.open(),
                              capture_output=True, text=True, check=True).stdout
-    assert decoded.count("ForceCmd(") == n and decoded.count("EcuStatus(") == n // 10
+    assert decoded.count("ForceCmd(") == n and decoded.count("EcuStatus(") == n_status
 

@@ -30,7 +30,10 @@ import re
 import statistics
 import subprocess
 import sys
-from dataclasses import dataclass
+from bisect import bisect_right
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from qemu_run import QemuError, find_qemu, run_qemu
@@ -76,34 +79,56 @@ def call_sites(objdump: str, elf: str) -> dict[int, int]:
     return sites
 
 
-def count_calls(trace_pcs: list[int], entries: dict[int, str], sites: dict[int, int]
-                ) -> dict[str, list[int]]:
+@dataclass
+class CallCounts:
+    per_call: dict[str, list[int]]                   # instructions of each call, in order
+    by_function: dict[str, Counter[str]] = field(default_factory=dict)  # where they were spent
+
+
+def count_calls(trace_pcs: list[int], entries: dict[int, str], sites: dict[int, int],
+                owner: Callable[[int], str] | None = None) -> CallCounts:
     """Instructions of every call of the functions ``entries`` ({start address: name}).
 
     A call starts at the entry instruction and ends before the instruction at the return
     address of the bl/blx executed just before it; a function reached any other way (a tail
-    call, a jump) cannot be attributed and is an error.
+    call, a jump) cannot be attributed and is an error. With ``owner`` (address → function
+    name) the instructions are also summed by the function they belong to.
     """
     open_calls: dict[str, tuple[int, int]] = {}   # name -> (return address, count so far)
-    counts: dict[str, list[int]] = {n: [] for n in entries.values()}
+    result = CallCounts({n: [] for n in entries.values()},
+                        {n: Counter() for n in entries.values()})
     previous = None
     for pc in trace_pcs:
         for name, (return_pc, n) in list(open_calls.items()):
             if pc == return_pc:
-                counts[name].append(n)
+                result.per_call[name].append(n)
                 del open_calls[name]
             else:
                 open_calls[name] = (return_pc, n + 1)
+                if owner is not None:
+                    result.by_function[name][owner(pc)] += 1
         name = entries.get(pc)
         if name is not None and name not in open_calls:
             if previous not in sites:
                 where = "the start" if previous is None else f"{previous:#x}"
                 raise ValueError(f"{name} entered from {where}, not by bl/blx (tail call?)")
             open_calls[name] = (sites[previous], 1)
+            if owner is not None:
+                result.by_function[name][owner(pc)] += 1
         previous = pc
     if open_calls:
         raise ValueError(f"the trace ends inside {', '.join(open_calls)}")
-    return counts
+    return result
+
+
+def owner_of(symbols: list[Symbol]) -> Callable[[int], str]:
+    """Address → name of the function symbol at or below it (symbols sorted by address)."""
+    starts = [s.start for s in symbols]
+
+    def owner(pc: int) -> str:
+        i = bisect_right(starts, pc) - 1
+        return symbols[i].name if i >= 0 else "?"
+    return owner
 
 
 def read_trace(path: Path) -> list[int]:
@@ -178,13 +203,15 @@ def main(argv: list[str] | None = None) -> int:
               f"{result.stdout}{result.stderr}", file=sys.stderr)
         return 1
     try:
-        symbols = {s.name: s.start for s in function_symbols(args.toolchain_prefix + "nm",
-                                                              args.target)}
+        target_symbols = function_symbols(args.toolchain_prefix + "nm", args.target)
+        symbols = {s.name: s.start for s in target_symbols}
         missing = [n for n in FUNCTIONS if n not in symbols]
         if missing:
             raise ValueError(f"not in {args.target} (inlined?): {', '.join(missing)}")
-        counts = count_calls(read_trace(trace), {symbols[n]: n for n in FUNCTIONS},
-                             call_sites(args.toolchain_prefix + "objdump", args.target))
+        calls = count_calls(read_trace(trace), {symbols[n]: n for n in FUNCTIONS},
+                            call_sites(args.toolchain_prefix + "objdump", args.target),
+                            owner_of(target_symbols))
+        counts = calls.per_call
     except ValueError as error:
         print(f"bench-cross: {error}", file=sys.stderr)
         return 1
@@ -222,6 +249,10 @@ def main(argv: list[str] | None = None) -> int:
         # ctrl_step alone; ecu_on_frame (triggered) and ecu_on_tick (periodic) include it, E2E,
         # codec and supervisor; the mock HAL's send is a few instructions of that.
         "target_instructions_per_call": {n: summary(counts[n]) for n in FUNCTIONS},
+        # Mean instructions per call spent in each function (the callee itself included).
+        "target_instructions_by_function": {
+            n: {f: round(c / len(counts[n]), 1) for f, c in calls.by_function[n].most_common()}
+            for n in FUNCTIONS},
         "sequence": {"file": str(chosen), "rows": rows},
         "method": "QEMU mps2-an386 -singlestep -d exec,nochain: exact executed-instruction trace "
                   "of the cross-test harness (same -Os objects as the ECU image); instructions "

@@ -11,7 +11,7 @@ bool bxcan_bit_timing(uint32_t pclk_hz, uint32_t bitrate, bxcan_timing_t *timing
     if (bitrate == 0u) {
         return false;
     }
-    for (uint32_t tq = 25u; tq >= 8u; --tq) {
+    for (uint32_t tq = 25u; tq >= 8u; --tq) {   /* quanta per bit */
         if (pclk_hz % bitrate != 0u || (pclk_hz / bitrate) % tq != 0u) {
             continue;
         }
@@ -19,7 +19,8 @@ bool bxcan_bit_timing(uint32_t pclk_hz, uint32_t bitrate, bxcan_timing_t *timing
         if (brp < 1u || brp > 1024u) {
             continue;
         }
-        /* Sample point (1 + ts1) / tq nearest the target with 1 <= ts2 <= 8, 1 <= ts1 <= 16. */
+        /* Sample point (1 + ts1) / tq nearest the target, 1 <= ts1 <= 16 and 2 <= ts2 <= 8 (one
+         * quantum after the sample point is too short for resynchronisation at SJW > 1). */
         for (uint32_t ts2 = 2u; ts2 <= 8u; ++ts2) {
             const uint32_t ts1 = tq - 1u - ts2;
             if (ts1 < 1u || ts1 > 16u) {

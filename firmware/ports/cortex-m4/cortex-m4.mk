@@ -1,8 +1,9 @@
-# Cortex-M4 port (included by firmware/firmware.mk). Targets:
+# Cortex-M4 port (included by firmware/firmware.mk; docs/firmware.md, "Cortex-M4 port"). Targets:
 #   cross        build/cortex-m4/suspension-ecu.elf for the STM32F407 and its size
-#   cross-test   golden sequences through the core on QEMU mps2-an386, compared with the host build
-#   bench-cross  flash/RAM and instructions per control step into build/bench/cortex-m4.json
-# Options: M4_RUN_MODE=triggered|periodic, M4_CAN_BITRATE=1000000|500000|...
+#   cross-test   both mode images integer-only; on QEMU mps2-an386: startup/SysTick checks, the
+#                tests/firmware unit tests, the golden sequences compared with the host build
+#   bench-cross  flash/RAM/stack and instructions per control step into build/bench/cortex-m4.json
+# Options: M4_RUN_MODE=triggered|periodic, M4_CAN_BITRATE=1000000|500000|... (bit/s)
 .PHONY: cross cross-test bench-cross m4-toolchain m4-qemu m4-generated
 
 M4_DIR      := firmware/ports/cortex-m4
@@ -51,9 +52,16 @@ M4_MOCK_SRC := tests/firmware/mock_hal.c tests/firmware/frames.c
 M4_QEMU_SRC := startup.c semihosting.c cross_io_semihosting.c cross_harness.c
 M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_QEMU_SRC)) \
                $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_MOCK_SRC))
+# B1's unit-test runner and suites (firmware.mk's FW_TEST_SRC) on the target; their fixed-point
+# suite needs __int128 (see unit_tests_target.c). Full newlib (nano's printf lacks %lld).
+M4_UT_SUITES := $(filter-out tests/firmware/test_fixedpoint.c tests/firmware/test_main.c, \
+                              $(FW_TEST_SRC))
+M4_UT_OBJ   := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_UT_SUITES)) $(M4_BUILD)/obj/ut/test_main.o \
+               $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,startup.c semihosting.c unit_tests_target.c)
 M4_CHECK_SRC := startup.c semihosting.c systick.c target_checks.c
 M4_CHECK_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_CHECK_SRC))
-M4_HOST_SRC := $(M4_CORE_SRC) $(M4_MOCK_SRC) $(addprefix $(M4_DIR)/,cross_io_posix.c cross_harness.c)
+M4_HOST_SRC := $(M4_CORE_SRC) $(M4_MOCK_SRC) \
+               $(addprefix $(M4_DIR)/,cross_io_posix.c cross_harness.c)
 M4_HOST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_HOST_SRC))
 M4_TEST_SRC := tests/cortex_m4/test_bxcan_codec.c $(M4_DIR)/bxcan_codec.c
 M4_TEST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_TEST_SRC))
@@ -62,6 +70,7 @@ M4_ECU_ELF   := $(M4_BUILD)/suspension-ecu.elf
 M4_MODE_ELFS := $(M4_MODES:%=$(M4_BUILD)/suspension-ecu-%.elf)
 M4_QEMU_ELF  := $(M4_BUILD)/cross-harness.elf
 M4_CHECK_ELF := $(M4_BUILD)/target-checks.elf
+M4_UT_ELF    := $(M4_BUILD)/unit-tests.elf
 M4_HOST_EXE  := $(M4_BUILD)/cross-harness-host
 M4_TEST_EXE  := $(M4_BUILD)/test-bxcan-codec
 
@@ -116,6 +125,14 @@ $(M4_QEMU_ELF): $(M4_QEMU_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/
 $(M4_CHECK_ELF): $(M4_CHECK_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
 	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/mps2_an386.ld $(M4_CHECK_OBJ) -o $@
 
+$(M4_BUILD)/obj/ut/test_main.o: tests/firmware/test_main.c | m4-toolchain m4-generated
+	@mkdir -p $(@D)
+	$(ARM_CC) $(M4_CFLAGS) -Dmain=fw_tests_main -c $< -o $@
+
+$(M4_UT_ELF): $(M4_UT_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
+	$(ARM_CC) $(M4_ARCH) -nostartfiles --specs=rdimon.specs -Wl,--gc-sections -L$(M4_DIR) \
+	  -T$(M4_DIR)/mps2_an386.ld $(M4_UT_OBJ) $(M4_CORE_OBJ) -o $@
+
 $(M4_HOST_EXE): $(M4_HOST_OBJ)
 	$(M4_HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
 
@@ -127,12 +144,14 @@ cross: $(M4_ECU_ELF)
 	@$(ARM_SIZE) $<
 	@$(ARM_SIZE) $< | awk 'NR == 2 { printf "flash %d bytes (text + data), RAM %d bytes (data + bss, stack included)\n", $$1 + $$2, $$2 + $$3 }'
 
-cross-test: golden $(M4_MODE_ELFS) $(M4_QEMU_ELF) $(M4_CHECK_ELF) $(M4_HOST_EXE) $(M4_TEST_EXE) $(VENV_STAMP) \
-            | m4-qemu
+cross-test: golden design-json $(M4_MODE_ELFS) $(M4_QEMU_ELF) $(M4_CHECK_ELF) $(M4_UT_ELF) $(M4_HOST_EXE) \
+            $(M4_TEST_EXE) $(VENV_STAMP) | m4-qemu
 	$(M4_TEST_EXE)
 	M4_HOST_HARNESS=$(M4_HOST_EXE) M4_TARGET_HARNESS=$(M4_QEMU_ELF) $(PY) -m pytest -q tests/cortex_m4
+	bound=$(FW_FLOAT_BOUND_N) && \
 	$(PY) $(M4_DIR)/cross_test.py --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
 	  --target-checks $(M4_CHECK_ELF) $(M4_MODE_ELFS:%=--integer-only %) \
+	  --unit-tests $(M4_UT_ELF) --float-bound-N $$bound \
 	  --target $(M4_QEMU_ELF) --host $(M4_HOST_EXE) --out $(M4_BUILD)/cross-test \
 	  --golden-dir $(M4_GOLDEN_DIR)
 
@@ -142,4 +161,4 @@ bench-cross: golden $(M4_ECU_ELF) $(M4_QEMU_ELF) | m4-qemu
 	  --work $(M4_BUILD)/bench --golden-dir $(M4_GOLDEN_DIR)
 
 -include $(M4_CORE_OBJ:.o=.d) $(M4_ECU_OBJ:.o=.d) $(M4_MAIN_OBJ:.o=.d) $(M4_QEMU_OBJ:.o=.d) \
-         $(M4_CHECK_OBJ:.o=.d) $(M4_HOST_OBJ:.o=.d) $(M4_TEST_OBJ:.o=.d)
+         $(M4_CHECK_OBJ:.o=.d) $(M4_UT_OBJ:.o=.d) $(M4_HOST_OBJ:.o=.d) $(M4_TEST_OBJ:.o=.d)

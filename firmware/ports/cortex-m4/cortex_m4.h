@@ -20,7 +20,6 @@
 #define SYST_CSR_ENABLE    (1u << 0)
 #define SYST_CSR_TICKINT   (1u << 1)
 #define SYST_CSR_CLKSOURCE (1u << 2)     /* 1: processor clock */
-#define SYST_CSR_COUNTFLAG (1u << 16)
 #define SYST_RVR_MAX       0x00FFFFFFu
 
 /* NVIC */

@@ -3,8 +3,6 @@
 #include "cross_io.h"
 #include "semihosting.h"
 
-enum { MAX_ARGS = 32, CMDLINE_CAP = 2048 };
-
 /* Stack bounds from the linker script; the free part is painted so the run's deepest use can be
  * read back at the end (the harness frames included, so an upper bound for the core's). */
 extern uint32_t _sstack, _estack;
@@ -51,26 +49,6 @@ static void print(const char *text)
     sh_print(io_console(), text);
 }
 
-/* A fault in the code under test ends the run with a distinct status instead of hanging QEMU
- * until the timeout guard fires. */
-void HardFault_Handler(void)
-{
-    print("FAIL: HardFault on the target\n");
-    sh_exit(70);
-}
-
-void UsageFault_Handler(void)
-{
-    print("FAIL: UsageFault on the target\n");
-    sh_exit(70);
-}
-
-void BusFault_Handler(void)
-{
-    print("FAIL: BusFault on the target\n");
-    sh_exit(70);
-}
-
 static void paint_free_stack(void)
 {
     uint32_t *sp;
@@ -91,29 +69,8 @@ static uint32_t stack_high_water_bytes(void)
 
 int main(void)
 {
-    static char cmdline[CMDLINE_CAP];
-    static char *argv[MAX_ARGS + 1];
-    int argc = 0;
-
-    if (sh_get_cmdline(cmdline, sizeof cmdline) != 0) {
-        print("FAIL: semihosting SYS_GET_CMDLINE failed (QEMU needs -semihosting-config arg=...)\n");
-        sh_exit(2);
-    }
-    /* Arguments are separated by single spaces (QEMU joins the arg= values that way). */
-    for (char *p = cmdline; *p != '\0';) {
-        if (argc == MAX_ARGS) {
-            print("FAIL: more than 32 arguments on the semihosting command line\n");
-            sh_exit(2);
-        }
-        argv[argc++] = p;
-        while (*p != '\0' && *p != ' ') {
-            ++p;
-        }
-        if (*p == ' ') {
-            *p++ = '\0';
-        }
-    }
-    argv[argc] = 0;
+    char **argv;
+    const int argc = sh_args(&argv);
     paint_free_stack();
     const int status = harness_main(argc, argv);
     print("stack high-water ");

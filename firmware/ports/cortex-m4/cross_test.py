@@ -1,13 +1,17 @@
 """The cross-test: the control core on an emulated Cortex-M4 against its host build, bit for bit.
 
 usage: cross_test.py --qemu QEMU --timeout S --target ELF --host EXE --out DIR --golden-dir DIR
+                     [--integer-only ELF]... [--target-checks ELF]
+                     [--unit-tests ELF --float-bound-N B]
 
-Both builds of ``cross_harness.c`` run every golden CSV in ``--golden-dir``; each checks its own
-forces against the golden ``force_raw`` column and writes one output line per row (force and every
-frame the ECU sent, hex). Then the two output files are compared section by section (one section
-per golden file). Checks: the host run, the target run (which must end by itself through
-semihosting), and one equality per golden file. Prints ``N passed, N failed``; exit 0 only when
-nothing failed, 2 on bad arguments.
+In order: each ``--integer-only`` image must contain no floating-point instruction;
+``--target-checks`` (startup, SysTick) and ``--unit-tests`` (tests/firmware's runner: every unit
+suite and the golden runner, built for the target) run on QEMU and count their own checks; then
+both builds of ``cross_harness.c`` run every golden CSV in ``--golden-dir``, each checking its
+forces against the golden ``force_raw`` column and writing one output line per row (force and
+every frame the ECU sent, hex), and the two output files must agree section by section (one
+section per golden file). A QEMU run must end by itself through semihosting. Prints
+``N passed, N failed``; exit 0 only when nothing failed, 2 on bad arguments.
 """
 
 from __future__ import annotations
@@ -112,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="directory for the two outputs")
     parser.add_argument("--golden-dir", required=True)
     parser.add_argument("--target-checks", help="target-checks.elf: startup and SysTick on QEMU")
+    parser.add_argument("--unit-tests", metavar="ELF",
+                        help="tests/firmware's runner built for QEMU (unit-tests.elf)")
+    parser.add_argument("--float-bound-N", type=float,
+                        help="|fixed - float| bound passed to --unit-tests with the golden files")
     parser.add_argument("--integer-only", metavar="ELF", action="append", default=[],
                         help="image that must contain no floating-point instruction (the ECU); "
                              "repeatable")
@@ -124,7 +132,12 @@ def main(argv: list[str] | None = None) -> int:
               "(run `make golden`)", file=sys.stderr)
         return 2
     named = [(args.target, "--target"), (args.host, "--host"),
-             (args.target_checks, "--target-checks")]
+             (args.target_checks, "--target-checks"), (args.unit_tests, "--unit-tests")]
+    if args.unit_tests is not None and (args.float_bound_N is None or
+                                        not args.float_bound_N >= 0.0):
+        print("cross-test: --unit-tests needs --float-bound-N, a non-negative number of newtons",
+              file=sys.stderr)
+        return 2
     for path, what in named + [(elf, "--integer-only") for elf in args.integer_only]:
         if path is not None and not Path(path).is_file():
             print(f"cross-test: {what} {path}: no such file", file=sys.stderr)
@@ -159,6 +172,19 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         echo("checks", run.stdout + run.stderr)
         p, f, check = judge("target-checks", run.returncode, run.stdout, args.timeout)
+        passed, failed = passed + p, failed + f
+        checks += check
+
+    if args.unit_tests is not None:
+        try:
+            run = run_qemu(qemu, args.unit_tests,
+                           ["fw-tests", "--float-bound-N", f"{args.float_bound_N:g}", *goldens],
+                           args.timeout)
+        except QemuError as error:
+            print(f"cross-test: {error}", file=sys.stderr)
+            return 2
+        echo("units ", run.stdout + run.stderr)
+        p, f, check = judge("unit tests on the target", run.returncode, run.stdout, args.timeout)
         passed, failed = passed + p, failed + f
         checks += check
 

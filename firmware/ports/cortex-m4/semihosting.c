@@ -86,10 +86,67 @@ int32_t sh_get_cmdline(char *buf, size_t cap)
     return sh_call(SYS_GET_CMDLINE, block);
 }
 
-_Noreturn void sh_exit(int32_t status)
+__attribute__((noreturn)) void sh_exit(int32_t status)
 {
     const uint32_t block[2] = {ADP_STOPPED_APPLICATION_EXIT, (uint32_t)status};
     (void)sh_call(SYS_EXIT_EXTENDED, block);
     for (;;) {
     }
+}
+
+int sh_args(char ***argv)
+{
+    static char cmdline[2048];
+    static char *args[SH_MAX_ARGS + 1];
+    int argc = 0;
+
+    if (sh_get_cmdline(cmdline, sizeof cmdline) != 0) {
+        sh_print(sh_open(":tt", SH_MODE_WRITE_BINARY),
+                 "FAIL: semihosting SYS_GET_CMDLINE failed (QEMU needs -semihosting-config arg=...)\n");
+        sh_exit(2);
+    }
+    /* Arguments are separated by single spaces (QEMU joins the arg= values that way). */
+    for (char *p = cmdline; *p != '\0';) {
+        if (argc == SH_MAX_ARGS) {
+            sh_print(sh_open(":tt", SH_MODE_WRITE_BINARY),
+                     "FAIL: more than 32 arguments on the semihosting command line\n");
+            sh_exit(2);
+        }
+        args[argc++] = p;
+        while (*p != '\0' && *p != ' ') {
+            ++p;
+        }
+        if (*p == ' ') {
+            *p++ = '\0';
+        }
+    }
+    args[argc] = 0;
+    *argv = args;
+    return argc;
+}
+
+/* Every semihosting image is a test: a fault ends the run with status 70 and says which, instead
+ * of spinning in the default handler until the host's timeout guard fires. */
+static __attribute__((noreturn)) void report_fault(const char *which)
+{
+    const int32_t console = sh_open(":tt", SH_MODE_WRITE_BINARY);
+    sh_print(console, "FAIL: ");
+    sh_print(console, which);
+    sh_print(console, " on the target\n");
+    sh_exit(70);
+}
+
+void HardFault_Handler(void)
+{
+    report_fault("HardFault");
+}
+
+void BusFault_Handler(void)
+{
+    report_fault("BusFault");
+}
+
+void UsageFault_Handler(void)
+{
+    report_fault("UsageFault");
 }

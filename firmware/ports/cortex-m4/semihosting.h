@@ -22,7 +22,18 @@ void sh_print(int32_t handle, const char *text);
 void sh_print_uint(int32_t handle, uint32_t value);
 /* Copies the command line (-semihosting-config arg=...) into buf, NUL terminated; 0 on success. */
 int32_t sh_get_cmdline(char *buf, size_t cap);
+/* The command line split into at most SH_MAX_ARGS arguments (NULL-terminated *argv, static
+ * storage); returns argc. Exits with status 2 and a message when it cannot be read or is too
+ * long. */
+#define SH_MAX_ARGS 32
+int sh_args(char ***argv);
 /* Ends the emulation with the given exit status (SYS_EXIT_EXTENDED). */
-_Noreturn void sh_exit(int32_t status);
+__attribute__((noreturn)) void sh_exit(int32_t status);
+
+/* Linking semihosting.c also replaces startup.c's weak fault handlers: a HardFault, BusFault or
+ * UsageFault prints "FAIL: <fault> on the target" and exits with status 70. */
+void HardFault_Handler(void);
+void BusFault_Handler(void);
+void UsageFault_Handler(void);
 
 #endif

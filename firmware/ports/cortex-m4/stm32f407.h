@@ -14,7 +14,6 @@
 #define RCC_PLLCFGR   REG32(0x40023804u)
 #define RCC_CFGR      REG32(0x40023808u)
 #define RCC_AHB1ENR   REG32(0x40023830u)
-#define RCC_APB1RSTR  REG32(0x40023820u)
 #define RCC_APB1ENR   REG32(0x40023840u)
 #define RCC_CR_HSEON   (1u << 16)
 #define RCC_CR_HSERDY  (1u << 17)
@@ -93,12 +92,10 @@ typedef struct {
 #define CAN1 ((bxcan_regs_t *)(uintptr_t)0x40006400u)
 
 #define CAN_MCR_INRQ  (1u << 0)
-#define CAN_MCR_SLEEP (1u << 1)
 #define CAN_MCR_TXFP  (1u << 2)
 #define CAN_MCR_ABOM  (1u << 6)
 #define CAN_MSR_INAK  (1u << 0)
 #define CAN_MSR_SLAK  (1u << 1)
-#define CAN_TSR_TME0  (1u << 26)
 #define CAN_TSR_TME_ALL (7u << 26)
 #define CAN_TSR_CODE_SHIFT 24u
 #define CAN_RF0R_FMP0  3u

@@ -81,15 +81,3 @@ int main(void)
     print(" failed\n");
     sh_exit(failed > 100u ? 100 : (int32_t)failed);
 }
-
-void HardFault_Handler(void)
-{
-    print("FAIL HardFault\n");
-    sh_exit(70);
-}
-
-void UsageFault_Handler(void)
-{
-    print("FAIL UsageFault (FPU off?)\n");
-    sh_exit(70);
-}

@@ -1,0 +1,30 @@
+/* The host unit tests of the core (tests/firmware/, B1's runner and suites) on the emulated
+ * Cortex-M4: the same sources, cross-compiled, with newlib's stdio over semihosting (librdimon),
+ * so every suite also checks the core as the target compiler builds it. test_main.c is compiled
+ * with main renamed to fw_tests_main; this file supplies the target's main around it. */
+#include <stdio.h>
+
+#include "semihosting.h"
+
+void initialise_monitor_handles(void);   /* librdimon: stdin/stdout/stderr on the host console */
+int fw_tests_main(int argc, char **argv);
+void run_fixedpoint_tests(void);
+
+/* test_fixedpoint.c checks rshr against an __int128 reference, a type 32-bit ARM GCC does not
+ * have, so that suite cannot be built here; say so instead of passing silently. fixed_rshr and
+ * fixed_sat32 still run on the target in every controller, ECU and golden test. */
+void run_fixedpoint_tests(void)
+{
+    printf("skip fixedpoint suite (its reference needs __int128, absent on 32-bit ARM)\n");
+}
+
+int main(void)
+{
+    char **argv;
+    const int argc = sh_args(&argv);
+    initialise_monitor_handles();
+    const int status = fw_tests_main(argc, argv);
+    fflush(stdout);
+    fflush(stderr);
+    sh_exit(status);
+}
