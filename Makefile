@@ -41,7 +41,7 @@ demo: $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP)
-	$(VENV)/bin/ruff check codegen hil tests
+	$(VENV)/bin/ruff check codegen hil tests firmware/ports/cortex-m4
 
 test: lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
