@@ -7,11 +7,13 @@ SHELL := /bin/bash
 VENV    := .venv
 PY      := $(CURDIR)/$(VENV)/bin/python
 export PYTHONPATH := $(CURDIR)
+# Small dense problems: BLAS threads only contend with each other on two cores (docs/design.md).
+export OPENBLAS_NUM_THREADS := 1
 BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
-.PHONY: help venv demo test lint bench clean
+.PHONY: help venv demo test lint bench bench-design clean
 
 help:
 	@echo "make demo        regenerate, build, run the bench scenarios and print the comparison"
@@ -47,11 +49,14 @@ test: lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
 
 # Each part writes build/bench/<part>.json; results.json is their union, keyed by part.
-bench: $(VENV_STAMP) bench-codegen bench-firmware bench-cross bench-hil bench-sim
+bench: $(VENV_STAMP) bench-design bench-codegen bench-firmware bench-cross bench-hil bench-sim
 	$(PY) -c 'import json, pathlib; d = pathlib.Path("$(BUILD)/bench"); \
 	parts = {p.stem: json.loads(p.read_text()) for p in sorted(d.glob("*.json")) if p.name != "results.json"}; \
 	(d / "results.json").write_text(json.dumps(parts, indent=2, sort_keys=True) + "\n"); print(json.dumps(parts, indent=2))'
 	@echo "make bench: figures in build/bench/results.json"
+
+bench-design: $(VENV_STAMP)
+	$(PY) -m codegen.design_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/design.json
 
 clean:
 	rm -rf build

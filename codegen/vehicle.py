@@ -68,7 +68,7 @@ DESIGN_FIELDS: tuple[Field, ...] = (
     Field("design", "weight_min", 0.0, 1.0, default=0.01),
     Field("design", "weight_max", 1.0, 1e6, default=100.0),
     Field("design", "search_min_step_decades", 0.0, 1.0, default=0.25),
-    Field("design", "max_evaluations", 64.0, 10000.0, default=200.0),
+    Field("design", "max_evaluations", 64.0, 10000.0, low_inclusive=True, default=200.0),
 )
 DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
 LIST_FIELDS = {("design", "gamma_backoffs")}

@@ -93,18 +93,20 @@ def _delete_vcan(name: str) -> None:
 
 
 def create_vcan(name: str = DEFAULT_VCAN) -> str | None:
-    """Create and bring up vcan ``name``; None and the reason when this host cannot.
+    """Create (unless it exists) and bring up vcan ``name``.
 
-    Returns None on success, else a sentence. An interface made here is deleted at exit.
+    Returns None on success, else a sentence saying why not. An interface made here is deleted
+    again at exit.
     """
     if shutil.which("ip") is None:
         return "the `ip` command (iproute2) is not installed"
-    if shutil.which("modprobe") is not None:
-        subprocess.run(["modprobe", "vcan"], capture_output=True, check=False)
-    added = _ip("link", "add", "dev", name, "type", "vcan")
-    if added.returncode != 0:
-        return f"`ip link add dev {name} type vcan` failed: {added.stderr.strip()}"
-    atexit.register(_delete_vcan, name)
+    if name not in can_interfaces():  # it may exist and be down: then only bring it up
+        if shutil.which("modprobe") is not None:
+            subprocess.run(["modprobe", "vcan"], capture_output=True, check=False)
+        added = _ip("link", "add", "dev", name, "type", "vcan")
+        if added.returncode != 0:
+            return f"`ip link add dev {name} type vcan` failed: {added.stderr.strip()}"
+        atexit.register(_delete_vcan, name)
     up = _ip("link", "set", "up", name)
     if up.returncode != 0:
         return f"`ip link set up {name}` failed: {up.stderr.strip()}"

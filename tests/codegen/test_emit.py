@@ -155,3 +155,24 @@ def test_unreadable_dbc(tmp_path):
     with pytest.raises(ProtocolError, match="missing.dbc"):
         load_protocol(load_vehicle(), tmp_path / "missing.dbc")
     assert DEFAULT_DBC.exists()
+
+
+def test_failed_write_leaves_previous_output_untouched(files, tmp_path, monkeypatch):
+    out = tmp_path / "generated"
+    emit.write(out, files)
+    before = {p.name: p.read_text() for p in out.iterdir()}
+    changed = {name: text + "/* new */\n" for name, text in files.items()}
+    real_write = Path.write_text
+    calls = []
+
+    def failing_write(self, *args, **kwargs):
+        calls.append(self.name)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", failing_write)
+    with pytest.raises(OSError, match="No space"):
+        emit.write(out, changed)
+    monkeypatch.undo()
+    assert {p.name: p.read_text() for p in out.iterdir()} == before   # no temp left either

@@ -119,7 +119,7 @@ def test_negative_where_zero_is_allowed(section, key):
     ("design", "bump_duration_s", "0.2", "must exceed the bump crossing time"),
     ("design", "bump_step_s", "0.009", "must resolve the bump"),
     ("design", "max_evaluations", "100.5", "must be an integer"),
-    ("design", "max_evaluations", "10", "must be > 64"),
+    ("design", "max_evaluations", "10", "must be >= 64"),
     ("design", "search_min_step_decades", "2", "must be <= 1"),
     ("design", "gamma_backoffs", "[]", "must be a non-empty list of numbers"),
     ("design", "gamma_backoffs", "0.1", "must be a non-empty list of numbers"),

@@ -56,7 +56,8 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     # Loop overruns (bit 4) are the ECU's own step time on this CPU, not a protocol fault.
     assert status["mode"] == "ACTIVE" and status["fault_flags"] & ~0x10 == 0, status
     assert (status["rejected_frames"], status["missed_frames"]) == (0, 0), status
-    assert all(result["constraints"].values()), result["constraints"]
+    verdicts = {k: v for k, v in result["constraints"].items() if k.endswith("_ok")}
+    assert len(verdicts) == 3 and all(verdicts.values()), result["constraints"]
     assert result["rms"]["force"] > 10.0  # the controller acts: not a passive run by accident
     assert result["reference"]["rel_err"] <= REL_ERR_LIMIT, result["reference"]
 
