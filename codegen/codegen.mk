@@ -34,3 +34,4 @@ test-codegen: $(VENV_STAMP)
 
 bench-codegen: $(VENV_STAMP)
 	$(PY) -m codegen.bench --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(BUILD)/bench/codegen.json
+

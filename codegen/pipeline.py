@@ -116,7 +116,7 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
     cands = realization.candidates(chosen, input_range, vehicle.f_max)
     try:
         best, done = best_realization(cands, proto.input_scale, proto.force_scale,
-                                      proto.force_limit_raw)
+                                      proto.force_limit_raw, proto.input_limit_raw)
     except QuantizationError as exc:
         raise QuantizationError(f"{firmware_controller}: {exc}") from exc
     qloop = check_loop(dp, tables_to_controller(best.tables, vehicle.dt, firmware_controller),

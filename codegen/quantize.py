@@ -3,7 +3,8 @@
 Signals and scales. Inputs are the raw DBC counts y_j (SI = input_scale_j · y_j, any int16), the
 applied force the raw count u (|u| ≤ force_limit_raw, SI = force_scale · u). State i is stored as
 x_i = ξ_i / 2^(e_i): a Q(31−f).f number with f = −e_i, e_i chosen from the ℓ1 (peak-to-peak) gain of
-the state so that its worst case over every in-range input sequence is between 2^29 and 2^30.
+the state so that its worst case over every input sequence (any raw sensor value of the signal's
+width, any |u| ≤ force_limit_raw) is between 2^29 and 2^30.
 
 Coefficients. Row i of the state update (and the output row) is a real vector r; the common row
 shift s is the largest for which every round(r_j 2^s) fits int32 and the int64 accumulator bound
@@ -253,13 +254,14 @@ def tables_to_controller(t: FixedTables, dt: float, name: str = "fixed") -> Disc
 
 
 def best_realization(realizations: list[DiscreteController], input_scale, force_scale: float,
-                     force_limit_raw: int) -> tuple[Quantized, dict[str, Quantized]]:
+                     force_limit_raw: int, input_limit_raw: int = 1 << 15
+                     ) -> tuple[Quantized, dict[str, Quantized]]:
     """Quantise every candidate; keep the one with the smallest promised float-vs-fixed error."""
     done: dict[str, Quantized] = {}
     errors = []
     for r in realizations:
         try:
-            done[r.name] = quantize(r, input_scale, force_scale, force_limit_raw)
+            done[r.name] = quantize(r, input_scale, force_scale, force_limit_raw, input_limit_raw)
         except QuantizationError as exc:
             errors.append(f"{r.name}: {exc}")
     if not done:
