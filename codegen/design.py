@@ -8,6 +8,7 @@ reports the linear closed-loop figures of passive, C1, C2 and LQG. See docs/desi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from codegen import discretize as dz
 from codegen.analysis import (
     QUANTITIES,
     Scenarios,
@@ -125,6 +127,54 @@ def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
     return out
 
 
+STROKE_SCALE_MIN = 1.0 / 64     # _tighten_stroke_for_margin gives up below this stroke limit
+STROKE_SCALE_TOL = 0.005        # and bisects the stroke-limit factor to this resolution
+
+
+def _tighten_stroke_for_margin(plant: Plant, rms_multiple: float, description: str,
+                               progress: Callable[[str], None], check) -> tuple | None:
+    """The LQG bound with its random-road stroke limit scaled by the loosest factor s (to
+    ``STROKE_SCALE_TOL``) whose optimum passes ``check``: halve s from 1 until it passes, then
+    bisect. Each trial is the exact Lagrange-dual optimum of the tightened problem.
+
+    The unconstrained bound loses its margin at DC: with a loose stroke limit the optimum cancels
+    nearly all of the spring's static stiffness (1 + G(0) ≈ 0.02), and a little more actuator
+    gain makes the static stiffness negative. A tighter stroke limit is what keeps it positive.
+    ``check(bound) -> (SampledCheck, Assessment)``; returns (bound, s, SampledCheck, Assessment)
+    or None when no s ≥ ``STROKE_SCALE_MIN`` passes.
+    """
+    def trial(scale: float):
+        try:
+            b = lqg_bound(plant, rms_multiple, description, lambda _m: None, (scale, 1.0, 1.0))
+        except SynthesisError:
+            return None
+        sampled, a = check(b)
+        ok = sampled.reason is None and a.worst[1] <= 1.0
+        progress(f"  lqg stroke limit x {scale:.4f}: rms {b.rms_body_acc:.4f}, "
+                 + (f"vector margin {sampled.vector_margin:.3f}"
+                    if sampled.vector_margin is not None else sampled.reason or "")
+                 + f", {a.worst[0]} at {a.worst[1]:.3f} -> {'ok' if ok else 'refused'}")
+        return (b, scale, sampled, a) if ok else False
+
+    failed, scale = 1.0, 0.5
+    while True:
+        found = trial(scale)
+        if found:
+            break
+        if found is None or scale / 2 < STROKE_SCALE_MIN:
+            return None
+        failed, scale = scale, scale / 2
+    passed = scale
+    while failed - passed > STROKE_SCALE_TOL:
+        mid = 0.5 * (failed + passed)
+        result = trial(mid)
+        if result:
+            found, passed = result, mid
+        else:
+            failed = mid
+    return found
+
+
 def _fastest_pole_hz(ctrl: ObserverController) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(ctrl.A)))) / (2 * math.pi) if ctrl.nx else 0.0
 
@@ -165,38 +215,72 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
     def assess_on_plant(ctrl: ObserverController, with_bump: bool):
         return assess(plant, ctrl, vehicle, scenarios, with_bump)
 
+    # Every design must work at the firmware rate: the back end's own discretisation and sampled
+    # loop (codegen.discretize), max|λ| ≤ SAMPLED_RADIUS_MAX and vector margin ≥ VECTOR_MARGIN_MIN.
+    sampled_plant = dz.plant_zoh(plant, vehicle.dt)
+
+    def implementable(ctrl: ObserverController, full: bool) -> tuple[str | None, dict]:
+        check = dz.sampled_loop_check(sampled_plant, ctrl, with_margin=full)
+        return check.reason, check.info()
+
     lqg_description = ("H2/LQG output feedback on the same sensors and noise: the best RMS body "
                        "acceleration of any linear controller under the random-road limits")
     progress("design lqg: Lagrange-dual bound on the random-road limits")
     bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
+    lqg, stroke_scale = bound, 1.0
     lqg_check = assess_on_plant(bound.controller, True)
+    lqg_sampled = bound_sampled = dz.sampled_loop_check(sampled_plant, bound.controller)
+    if bound_sampled.reason and lqg_check.worst[1] <= 1.0:
+        progress(f"  lqg bound is not implementable: {bound_sampled.reason}; tightening its "
+                 "stroke limit until the sampled loop has the margin")
+        tightened = _tighten_stroke_for_margin(
+            plant, scenarios.rms_multiple, lqg_description, progress,
+            lambda b: (dz.sampled_loop_check(sampled_plant, b.controller),
+                       assess_on_plant(b.controller, True)))
+        if tightened is not None:
+            lqg, stroke_scale, lqg_sampled, lqg_check = tightened
     specs = {
         "c1": (backoffs, None, "H-infinity output feedback on [zs-zu, body acc], central "
                                "controller (DGKF), z2 weights chosen for the limits"),
         "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
                              "z2 weights chosen for the limits"),
     }
-    if lqg_check.worst[1] > 1.0:
-        progress(f"  lqg bound breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f}): "
-                 "searching LQG weights for every limit instead")
-        specs["lqg"] = (None, None, lqg_description + " (weights searched: bump limits active)")
+    bound_json = {"weights": bound.weights, "multipliers": bound.multipliers,
+                  "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
+                  "iterations": bound.iterations, **bound_sampled.info()}
+    if lqg_check.worst[1] > 1.0 or lqg_sampled.reason:
+        why = (f"breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f})"
+               if lqg_check.worst[1] > 1.0 else f"is not implementable: {lqg_sampled.reason}")
+        progress(f"  lqg bound {why}: searching LQG weights for every limit instead")
+        specs["lqg"] = (None, None, "H2/LQG output feedback on the same sensors and noise, z2 "
+                        "weights searched for every limit and the sampled-loop margin (the "
+                        "Lagrange-dual bound " + why + ")")
+    elif stroke_scale < 1.0:
+        lqg = dataclasses.replace(lqg, controller=dataclasses.replace(
+            lqg.controller, description=lqg_description + f" with the stroke limit tightened "
+            f"to {stroke_scale:.4f} x so that the sampled loop has its actuator margin"))
     results: dict[str, SearchResult] = {}
     for name, (levels, filt, description) in specs.items():
         progress(f"design {name}: searching z2 weights"
                  + (" and gamma back-off" if levels else ""))
         synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
         results[name] = search(name, synth, assess_on_plant, levels, settings, progress,
-                               extra_starts=(bound.weights,))
+                               extra_starts=(bound.weights,), implementable=implementable)
 
     controllers = {name: r.best.controller for name, r in results.items()}
     searches = {k: _search_json(r) for k, r in results.items()}
     if "lqg" not in results:
-        controllers["lqg"] = bound.controller
-        searches["lqg"] = {"method": "Lagrange dual (codegen.lqg)", "weights": bound.weights,
-                           "backoff": None, "multipliers": bound.multipliers,
-                           "duality_gap": bound.duality_gap,
+        controllers["lqg"] = lqg.controller
+        searches["lqg"] = {"method": "Lagrange dual (codegen.lqg)"
+                                     + (", stroke limit tightened for the sampled-loop margin"
+                                        if stroke_scale < 1.0 else ""),
+                           "weights": lqg.weights, "backoff": None,
+                           "multipliers": lqg.multipliers, "duality_gap": lqg.duality_gap,
+                           "stroke_limit_scale": stroke_scale,
                            "active_constraint": lqg_check.worst[0],
-                           "active_ratio": lqg_check.worst[1], "candidates": bound.iterations}
+                           "active_ratio": lqg_check.worst[1], "candidates": lqg.iterations,
+                           **lqg_sampled.info()}
+    searches["lqg"]["bound"] = bound_json
     c1 = results["c1"].best
     gp_c1 = weighted_plant(plant, c1.weights)
     checks: dict[str, object] = {
@@ -209,6 +293,9 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
                                          for k, c in controllers.items()},
         "c2_weight": {"name": wk.name, **WK_PARAMETERS},
         "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc,
+        "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
+                                 "vector_margin_min": dz.VECTOR_MARGIN_MIN,
+                                 "sample_rate_hz": 1.0 / vehicle.dt},
     }
     if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):
         raise SynthesisError(f"c1: closed-loop norm {checks['c1_weighted_closed_loop_norm']:.6g} "

@@ -31,6 +31,7 @@ which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/archite
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,10 @@ import scipy.linalg
 import scipy.optimize
 
 STABILITY_MARGIN_MIN = 1e-6  # a discrete loop with spectral radius above 1 − this is refused
+# What the design searches require of every candidate, in the sampled loop at the firmware rate
+# (``sampled_loop_check``; docs/design.md, Section 3):
+SAMPLED_RADIUS_MAX = 1.0 - 1e-5   # max|λ| ≤ this: every mode decays at ≥ 0.01 rad/s (τ ≤ 100 s)
+VECTOR_MARGIN_MIN = 0.2           # min_ω |1 + G|: actuator gain 0.83 … 1.25 and ≥ 11.5° phase
 
 
 class DiscretizationError(ValueError):
@@ -260,7 +265,12 @@ def loop_margins(dp: DiscretePlant, dc: DiscreteController, points: int = 4000) 
         return abs(1 + g)
 
     grid = np.geomspace(1e-3, np.pi / dp.dt, points)
-    values = np.array([return_difference(w) for w in grid])
+    # the grid in one batched solve (same values as return_difference, far less overhead)
+    values = np.empty(points)
+    for start in range(0, points, 500):
+        z = np.exp(1j * grid[start:start + 500] * dp.dt)
+        x = np.linalg.solve(z[:, None, None] * eye - a, np.broadcast_to(b, (len(z), *b.shape)))
+        values[start:start + 500] = np.abs(1 - (c @ x)[:, 0, 0])
     k = int(np.argmin(values))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
     fine = scipy.optimize.minimize_scalar(return_difference, bounds=(lo, hi), method="bounded",
@@ -339,3 +349,55 @@ def rms_per_output(ss: StateSpace) -> np.ndarray:
     if not np.linalg.norm(res) <= 1e-10 * size:
         raise DiscretizationError(f"RMS: Lyapunov backward error {np.linalg.norm(res) / size:.3g}")
     return np.sqrt(np.maximum(var, 0.0))
+
+
+@dataclass(frozen=True)
+class SampledCheck:
+    """Is a continuous design implementable at the firmware rate? (``sampled_loop_check``)
+
+    ``vector_margin`` is None when it was not computed (unstable loop or ``with_margin`` False);
+    ``reason`` is None when every requirement holds, else why the design is refused.
+    """
+
+    spectral_radius: float
+    vector_margin: float | None
+    vector_margin_freq_rad_s: float | None
+    reason: str | None
+
+    def info(self) -> dict[str, float]:
+        """Figures for a search-table row."""
+        out = {"sampled_max_abs_lambda": self.spectral_radius}
+        if self.vector_margin is not None:
+            out |= {"sampled_vector_margin": self.vector_margin,
+                    "sampled_vector_margin_freq_rad_s": self.vector_margin_freq_rad_s}
+        return out
+
+
+def sampled_loop_check(dp: DiscretePlant, ctrl, with_margin: bool = True,
+                       radius_max: float = SAMPLED_RADIUS_MAX,
+                       margin_min: float = VECTOR_MARGIN_MIN) -> SampledCheck:
+    """Discretise ``ctrl`` exactly as the back end does (``controller_to_firmware``), close the
+    sampled loop with the ZOH plant (``discrete_closed_loop``) and require
+    ``max|λ| ≤ radius_max`` and, with ``with_margin``, the actuator vector margin of
+    ``loop_margins`` ≥ ``margin_min``. The margin is what makes the stability robust: with the
+    loop stable, v = min_ω |1 + G(e^{jωT})| guarantees stability for every actuator gain in
+    1/(1 + v) … 1/(1 − v) and every phase lag below 2 arcsin(v/2), at every frequency up to Nyquist
+    (so it covers the sampling's own phase loss, which a bound on the continuous poles does not).
+    """
+    try:
+        dc = controller_to_firmware(ctrl, dp.Dyu, dp.dt)
+    except DiscretizationError as exc:
+        return SampledCheck(math.inf, None, None,
+                            f"sampled loop: controller not discretisable ({exc})")
+    rho = spectral_radius(discrete_closed_loop(dp, dc))
+    if not rho <= radius_max:
+        return SampledCheck(rho, None, None, f"sampled loop at {1 / dp.dt:g} Hz "
+                            f"{'unstable' if rho >= 1 else 'too slow'} (max|λ| {rho:.6f} > "
+                            f"{radius_max:.6f})")
+    if not with_margin:
+        return SampledCheck(rho, None, None, None)
+    m = loop_margins(dp, dc)
+    reason = None if m.vector >= margin_min else (
+        f"sampled actuator vector margin {m.vector:.3f} < {margin_min:g} "
+        f"(at {m.freq_rad_s:.3g} rad/s)")
+    return SampledCheck(rho, m.vector, m.freq_rad_s, reason)

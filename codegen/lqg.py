@@ -48,15 +48,20 @@ class LqgBound:
 
 
 def lqg_bound(plant: Plant, rms_multiple: float, description: str,
-              progress: Callable[[str], None]) -> LqgBound:
+              progress: Callable[[str], None],
+              limit_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> LqgBound:
     """Maximise g(λ) (module docstring) and return the LQG controller at λ*.
+
+    ``limit_scale`` multiplies the RMS limits (stroke, tyre load, force): values below 1 give the
+    exact optimum of a tightened problem (``design_all`` tightens the stroke until the sampled
+    loop has its actuator margin).
 
     Raises
     ------
     SynthesisError
         The optimiser did not converge or the controller at λ* breaks a limit.
     """
-    c = (1.0 - BOUND_MARGIN) / rms_multiple ** 2
+    c = (1.0 - BOUND_MARGIN) / rms_multiple ** 2 * np.asarray(limit_scale, float) ** 2
     evaluations: dict[tuple, tuple[float, np.ndarray, ObserverController]] = {}
 
     def inner(lam: np.ndarray) -> tuple[float, np.ndarray, ObserverController]:
@@ -83,7 +88,7 @@ def lqg_bound(plant: Plant, rms_multiple: float, description: str,
     gap = acc - dual
     progress(f"  lqg bound: lambda = {np.array2string(lam, precision=4)} after {result.nit} "
              f"iterations, rms = {math.sqrt(acc):.4f}, duality gap {gap:.2e}")
-    ratios = rms_multiple * np.sqrt(var)
+    ratios = rms_multiple * np.sqrt(var) / np.asarray(limit_scale, float)
     if np.max(ratios) > 1.0:
         worst = WEIGHT_NAMES[int(np.argmax(ratios))]
         raise SynthesisError(f"lqg bound: optimiser stopped ({result.message}) with the "

@@ -5,6 +5,9 @@ body acceleration subject to every limit of the design scenarios.
     subject to rms_multiple · RMS(q) ≤ limit(q),  peak_bump(q) ≤ limit(q),
                q ∈ {stroke, tyre load, force}
                the controller's own dynamics A Hurwitz
+               implementable at the firmware rate (``implementable``: design.py passes
+               codegen.discretize.sampled_loop_check — sampled loop max|λ| ≤ 1 − 1e-5 and
+               actuator vector margin ≥ 0.2)
 
 Method: a 4×4×4 grid of weight decades 0.01 … 10 (at the middle back-off), then feasible-point
 pattern searches (Hooke & Jeeves style) from the extra starts given, the best feasible grid point
@@ -36,6 +39,9 @@ GRID_STARTS = 2
 Synthesise = Callable[[dict[str, float], float | None], tuple[ObserverController, dict]]
 # assess(controller, with_bump) -> Assessment
 Assess = Callable[[ObserverController, bool], Assessment]
+# implementable(controller, full) -> (reason it is refused or None, figures for the table);
+# full False: the cheap part only (sampled-loop poles), True: everything (also the margin).
+Implementable = Callable[[ObserverController, bool], tuple[str | None, dict]]
 
 
 @dataclass(frozen=True)
@@ -89,8 +95,12 @@ class SearchResult:
 
 def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[float, ...] | None,
            settings: SearchSettings, progress: Callable[[str], None],
-           extra_starts: tuple[dict[str, float], ...] = ()) -> SearchResult:
+           extra_starts: tuple[dict[str, float], ...] = (),
+           implementable: Implementable | None = None) -> SearchResult:
     """Run the search for one design (``backoffs`` None: γ = ∞, i.e. an LQG design).
+
+    ``implementable`` (optional) refuses candidates that cannot run at the firmware rate: its
+    cheap part runs on every candidate, the full part (margins) only where the bump is simulated.
 
     Raises
     ------
@@ -124,6 +134,9 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
                 worst, ratio = cand.assessment.worst
                 if abscissa >= 0:
                     cand.verdict = f"rejected: controller A not Hurwitz (max Re {abscissa:.3g})"
+                elif implementable is not None and (refusal := _implementable(
+                        implementable, cand, False)):
+                    cand.verdict = f"rejected: {refusal}"
                 elif ratio > 1.0:
                     cand.verdict = f"rejected: {worst} at {ratio:.3f} x limit"
             cache[key] = cand
@@ -136,6 +149,9 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
             if incumbent is not None and cand.objective >= incumbent.objective:
                 cand.verdict = (f"not kept: RMS {cand.objective:.4f} >= incumbent #"
                                 f"{incumbent.index} {incumbent.objective:.4f}")
+            elif implementable is not None and (refusal := _implementable(
+                    implementable, cand, True)):
+                cand.verdict = f"rejected: {refusal}"
             else:
                 cand.assessment = assess(cand.controller, True)
                 worst, ratio = cand.assessment.worst
@@ -174,11 +190,15 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
             for point in itertools.product(START_DECADES, repeat=3)]
     feasible = sorted((c for c in grid if c.feasible), key=lambda c: (c.objective, c.index))
     if not feasible:
-        least = min((c for c in grid if c.assessment), key=lambda c: c.assessment.worst[1],
-                    default=None)
+        refused = [c for c in grid if c.verdict.startswith("rejected: sampled")]
+        least = min((c for c in grid if c.assessment and c not in refused),
+                    key=lambda c: c.assessment.worst[1], default=None)
         detail = (f"; least violated: {least.assessment.worst[0]} at "
                   f"{least.assessment.worst[1]:.3f} x limit with weights {least.weights}"
                   if least else "")
+        if refused:
+            detail += (f"; {len(refused)} not implementable at the firmware rate, e.g. "
+                       f"{refused[0].weights}: {refused[0].verdict[len('rejected: '):]}")
         raise SynthesisError(f"{name}: no weight choice on the start grid meets every limit"
                              f"{detail}")
     # Starts: the given extra points (design_all passes the LQG bound's weights, at the largest
@@ -207,6 +227,13 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
     best.verdict = f"CHOSEN: lowest RMS body acceleration; active constraint {worst} ({ratio:.3f})"
     progress(f"  {name}: chose #{best.index} after {len(table)} candidates: {best.verdict}")
     return SearchResult(best, worst, ratio, table)
+
+
+def _implementable(implementable: Implementable, cand: Candidate, full: bool) -> str | None:
+    """Run the implementability check, record its figures in the candidate's table row."""
+    reason, figures = implementable(cand.controller, full)
+    cand.info = cand.info | figures
+    return reason
 
 
 def _deltas(step: float) -> list[tuple[float, ...]]:

@@ -143,6 +143,7 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
     iface = bus.resolve_bus(args.bus)
     if iface == "vm":
         guest_argv = [*argv, "--no-plots"] if not args.no_plots else list(argv)
+        sys.stdout.flush()  # ours before the guest's
         return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
     return iface, None
 
