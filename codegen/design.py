@@ -127,15 +127,17 @@ def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
     return out
 
 
-STROKE_SCALE_MIN = 1.0 / 64     # _tighten_stroke_for_margin gives up below this stroke limit
-STROKE_SCALE_TOL = 0.005        # and bisects the stroke-limit factor to this resolution
+STROKE_SCALE_STEP = 0.8        # _tighten_stroke_for_margin scans the stroke-limit factor down
+STROKE_SCALE_MIN = 0.02         # by this ratio, gives up below this factor
+STROKE_SCALE_TOL = 0.005        # and bisects the factor to this resolution
 
 
 def _tighten_stroke_for_margin(plant: Plant, rms_multiple: float, description: str,
                                progress: Callable[[str], None], check) -> tuple | None:
     """The LQG bound with its random-road stroke limit scaled by the loosest factor s (to
-    ``STROKE_SCALE_TOL``) whose optimum passes ``check``: halve s from 1 until it passes, then
-    bisect. Each trial is the exact Lagrange-dual optimum of the tightened problem.
+    ``STROKE_SCALE_TOL``) whose optimum passes ``check``: scan s down from 1 by
+    ``STROKE_SCALE_STEP`` until it passes, then bisect against the last refused factor. Each
+    trial is the exact Lagrange-dual optimum of the tightened problem.
 
     The unconstrained bound loses its margin at DC: with a loose stroke limit the optimum cancels
     nearly all of the spring's static stiffness (1 + G(0) ≈ 0.02), and a little more actuator
@@ -156,14 +158,14 @@ def _tighten_stroke_for_margin(plant: Plant, rms_multiple: float, description: s
                  + f", {a.worst[0]} at {a.worst[1]:.3f} -> {'ok' if ok else 'refused'}")
         return (b, scale, sampled, a) if ok else False
 
-    failed, scale = 1.0, 0.5
+    failed, scale = 1.0, STROKE_SCALE_STEP
     while True:
         found = trial(scale)
         if found:
             break
-        if found is None or scale / 2 < STROKE_SCALE_MIN:
+        if found is None or scale * STROKE_SCALE_STEP < STROKE_SCALE_MIN:
             return None
-        failed, scale = scale, scale / 2
+        failed, scale = scale, scale * STROKE_SCALE_STEP
     passed = scale
     while failed - passed > STROKE_SCALE_TOL:
         mid = 0.5 * (failed + passed)
@@ -226,11 +228,16 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
     lqg_description = ("H2/LQG output feedback on the same sensors and noise: the best RMS body "
                        "acceleration of any linear controller under the random-road limits")
     progress("design lqg: Lagrange-dual bound on the random-road limits")
-    bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
+    try:
+        bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
+    except SynthesisError as exc:     # the LQG design then falls back to the weight search
+        bound, bound_failure = None, str(exc)
+        progress(f"  {exc}")
     lqg, stroke_scale = bound, 1.0
-    lqg_check = assess_on_plant(bound.controller, True)
-    lqg_sampled = bound_sampled = dz.sampled_loop_check(sampled_plant, bound.controller)
-    if bound_sampled.reason and lqg_check.worst[1] <= 1.0:
+    if bound is not None:
+        lqg_check = assess_on_plant(bound.controller, True)
+        lqg_sampled = bound_sampled = dz.sampled_loop_check(sampled_plant, bound.controller)
+    if bound is not None and bound_sampled.reason and lqg_check.worst[1] <= 1.0:
         progress(f"  lqg bound is not implementable: {bound_sampled.reason}; tightening its "
                  "stroke limit until the sampled loop has the margin")
         tightened = _tighten_stroke_for_margin(
@@ -245,12 +252,17 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
                              "z2 weights chosen for the limits"),
     }
-    bound_json = {"weights": bound.weights, "multipliers": bound.multipliers,
-                  "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
-                  "iterations": bound.iterations, **bound_sampled.info()}
-    if lqg_check.worst[1] > 1.0 or lqg_sampled.reason:
-        why = (f"breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f})"
+    if bound is None:
+        bound_json: dict = {"failed": bound_failure}
+    else:
+        bound_json = {"weights": bound.weights, "multipliers": bound.multipliers,
+                      "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
+                      "iterations": bound.iterations, **bound_sampled.info()}
+    if bound is None or lqg_check.worst[1] > 1.0 or lqg_sampled.reason:
+        why = ("failed" if bound is None else
+               f"breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f})"
                if lqg_check.worst[1] > 1.0 else f"is not implementable: {lqg_sampled.reason}")
+        bound_json["not_used_because"] = why
         progress(f"  lqg bound {why}: searching LQG weights for every limit instead")
         specs["lqg"] = (None, None, "H2/LQG output feedback on the same sensors and noise, z2 "
                         "weights searched for every limit and the sampled-loop margin (the "
@@ -265,7 +277,8 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
                  + (" and gamma back-off" if levels else ""))
         synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
         results[name] = search(name, synth, assess_on_plant, levels, settings, progress,
-                               extra_starts=(bound.weights,), implementable=implementable)
+                               extra_starts=(bound.weights,) if bound else (),
+                               implementable=implementable)
 
     controllers = {name: r.best.controller for name, r in results.items()}
     searches = {k: _search_json(r) for k, r in results.items()}
@@ -292,7 +305,7 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         "controller_spectral_abscissa": {k: c.spectral_abscissa()
                                          for k, c in controllers.items()},
         "c2_weight": {"name": wk.name, **WK_PARAMETERS},
-        "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc,
+        "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc if bound else None,
         "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
                                  "vector_margin_min": dz.VECTOR_MARGIN_MIN,
                                  "sample_rate_hz": 1.0 / vehicle.dt},

@@ -33,6 +33,11 @@ from codegen.observer import ObserverController
 from codegen.weights import WEIGHT_NAMES, weighted_plant
 
 BOUND_MARGIN = 1e-5   # relative tightening of each variance limit
+# Floor of the multipliers. At λ_stroke = λ_force = 0 the inner LQG problem is degenerate for
+# soft vehicles (it cancels the spring: closed-loop poles on the imaginary axis, g not smooth) and
+# L-BFGS-B stopped there with a limit broken. Any λ ≥ 0 gives a valid lower bound g(λ), so the
+# floor only costs the (reported) duality gap, which stays below 1e-7.
+LAMBDA_MIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -80,7 +85,7 @@ def lqg_bound(plant: Plant, rms_multiple: float, description: str,
         return -(acc + float(lam @ (var - c))), -(var - c)
 
     result = scipy.optimize.minimize(negative_dual, x0=np.ones(3), jac=True, method="L-BFGS-B",
-                                     bounds=[(0.0, 1e6)] * 3,
+                                     bounds=[(LAMBDA_MIN, 1e6)] * 3,
                                      options={"ftol": 1e-12, "gtol": 1e-9, "maxiter": 200})
     lam = np.maximum(result.x, 0.0)
     acc, var, ctrl = inner(lam)

@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
     p.add_argument("--steps", type=int, default=5000, help="lock-step steps (default 5000)")
     p.add_argument("--rt-steps", type=int, default=3000, help="real-time steps (default 3000)")
+    p.add_argument("--rt-period-ms", type=float, metavar="MS",
+                   help="real-time period (default: the vehicle's sample period)")
     p.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE)
     p.add_argument("--binary", type=Path, default=DEFAULT_BINARY)
     args = p.parse_args(argv)
@@ -72,12 +74,15 @@ def main(argv: list[str] | None = None) -> int:
         if value < 100:
             p.error(f"{option}: must be >= 100, got {value}")
     period_s = load_vehicle(args.vehicle).dt
+    rt_period_s = period_s if args.rt_period_ms is None else args.rt_period_ms / 1000
+    if not (math.isfinite(rt_period_s) and rt_period_s > 0):
+        p.error(f"--rt-period-ms: must be > 0, got {args.rt_period_ms}")
     log_dir = args.out.parent / "hil-bus-logs"
     try:
         result = {
             "part": "hil", "where": where(), "iface": args.iface, "period_s": period_s,
             "lockstep": run(args.iface, args.steps, False, period_s, log_dir, args.binary),
-            "realtime": run(args.iface, args.rt_steps, True, period_s, log_dir, args.binary),
+            "realtime": run(args.iface, args.rt_steps, True, rt_period_s, log_dir, args.binary),
         }
     except (RuntimeError, OSError) as exc:
         print(f"python -m hil.bus_bench: {exc}", file=sys.stderr)
@@ -90,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bus bench ({result['where']}): lock-step {lock['steps_per_s']:.0f} steps/s; real time "
           f"latency mean {1e6 * rt['latency_mean_s']:.0f} us, p99 {1e6 * rt['latency_p99_s']:.0f}"
           f" us, jitter (std) {1e6 * rt['latency_jitter_std_s']:.0f} us, late "
-          f"{rt['late_frames']}/{rt['steps']}")
+          f"{rt['late_frames']}/{rt['steps']} at T = {1e3 * rt['period_s']:g} ms, bench overruns "
+          f"{rt['bench_overruns']}")
     return 0
 
 

@@ -4,30 +4,30 @@
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
  */
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q12.19 (LSB 1.90735e-06), |x0| <= 775236854 (1.47 bits below INT32_MAX), row shift 31
- *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 648930253 (1.73 bits below INT32_MAX), row shift 30
- *   x2: Q5.26 (LSB 1.49012e-08), |x2| <= 713804511 (1.59 bits below INT32_MAX), row shift 21
- *   x3: Q6.25 (LSB 2.98023e-08), |x3| <= 801569053 (1.42 bits below INT32_MAX), row shift 17
- *   x4: Q4.27 (LSB 7.45058e-09), |x4| <= 628151825 (1.77 bits below INT32_MAX), row shift 18
- *   x5: Q12.19 (LSB 1.90735e-06), |x5| <= 786433212 (1.45 bits below INT32_MAX), row shift 15
- *   output accumulator |acc| <= 63162357458010112; state accumulators |acc_i| <= 4611944417720518272, 2305848517778391744, 4403233430935440, 309104445140544, 481245553898400, 25769815501384
+ *   x0: Q12.19 (LSB 1.90735e-06), |x0| <= 782295049 (1.46 bits below INT32_MAX), row shift 31
+ *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 652491159 (1.72 bits below INT32_MAX), row shift 30
+ *   x2: Q5.26 (LSB 1.49012e-08), |x2| <= 714052063 (1.59 bits below INT32_MAX), row shift 21
+ *   x3: Q6.25 (LSB 2.98023e-08), |x3| <= 800693675 (1.42 bits below INT32_MAX), row shift 17
+ *   x4: Q4.27 (LSB 7.45058e-09), |x4| <= 626372810 (1.78 bits below INT32_MAX), row shift 18
+ *   x5: Q12.19 (LSB 1.90735e-06), |x5| <= 786433220 (1.45 bits below INT32_MAX), row shift 15
+ *   output accumulator |acc| <= 58682430607261696; state accumulators |acc_i| <= 4611948071140629064, 2305850120279230464, 4403250760397112, 309004999709904, 481097022084920, 25769815441384
  *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
- * |force - float controller| <= 25.7405 N for the same inputs and applied force. */
+ * |force - float controller| <= 18.2604 N for the same inputs and applied force. */
 #include "controller_tables.h"
 
 static const int32_t out_coef[CTRL_NX + CTRL_NY] = {
-    -25022093, -3858365, -108504, 244675,
-    139823, -9495, 21750329, -1899072691,
+    -23407455, -3442997, -97608, 224523,
+    117868, -8646, 21037154, -1750986092,
 };
 
 /* CTRL_NX rows of [x0..x5, y0, y1, u] */
 static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
-    2147259563, 343969, 0, 0, 0, 0, -25754414, -2938820, 604656,
-    -67686, 1073629781, 0, 0, 0, 0, -1304781598, 1392153164, 826053448,
-    0, 0, 2027146, 0, 0, 0, -332549363, 1105200304, -190557446,
-    0, 0, 0, 72780, 46052, 0, 12233698, -1436641156, 429195800,
-    0, 0, 0, -60834, 145561, 0, -53362125, 1102423951, 9524540,
-    0, 0, 0, 0, 0, 0, 0, 0, 1717987699,
+    2147261064, 344177, 0, 0, 0, 0, -25506615, -2754889, 439155,
+    -67680, 1073630532, 0, 0, 0, 0, -1304845558, 1392166549, 826059520,
+    0, 0, 2027146, 0, 0, 0, -332664674, 1105583572, -190623581,
+    0, 0, 0, 72780, 46037, 0, 12270245, -1434962544, 428300734,
+    0, 0, 0, -60854, 145561, 0, -53232374, 1096115497, 10823581,
+    0, 0, 0, 0, 0, 0, 0, 0, 1717987695,
 };
 
 static const uint8_t state_shift[CTRL_NX] = {

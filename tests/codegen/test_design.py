@@ -80,14 +80,17 @@ def test_every_limit_holds_in_an_independent_closed_loop(paper_design, name):
 def test_lqg_is_the_lowest_and_every_active_design_beats_passive(paper_design):
     rms = paper_design.summary()["rms_body_acc_m_s2"]
     assert rms["lqg"] <= min(rms["c1"], rms["c2"]) + 1e-9
+    # the Lagrange-dual bound (no margin requirement) is below every design
+    assert paper_design.checks["lqg_bound_rms_body_acc_m_s2"] <= rms["lqg"] + 1e-12
     assert max(rms["c1"], rms["c2"], rms["lqg"]) < rms["passive"]
 
 
 def test_lqg_bound_is_optimal_among_nearby_feasible_lqg_designs(paper_design):
-    """KKT check by perturbation: no feasible LQG with nearby weights does better."""
+    """KKT check by perturbation: no feasible LQG with nearby weights does better than the
+    Lagrange-dual bound (reported next to the delivered, margin-constrained LQG)."""
     d, v = paper_design, paper_design.vehicle
-    bound = d.linear_metrics["lqg"]["rms"]["body_acc_m_s2"]
-    base = d.searches["lqg"]["weights"]
+    bound = d.checks["lqg_bound_rms_body_acc_m_s2"]
+    base = d.searches["lqg"]["bound"]["weights"]
     scen = Scenarios(3.0, 0.05, 8.0, 30.0, 3.0, 1e-3)
     tried = feasible = 0
     for key in base:

@@ -157,13 +157,23 @@ def test_actuator_vector_margin_matches_the_continuous_loop(paper_result, paper_
     assert m.gain_down < 1 < m.gain_up and m.phase_deg > 0
 
 
-def test_vector_margin_predicts_the_gain_that_destabilises(paper_result):
-    """At a real-axis minimum (1 + G = v) the loop goes unstable for actuator gain 1/(1 − v)."""
+def test_vector_margin_predicts_the_gain_that_destabilises(paper_result, paper_design):
+    """At a real-axis minimum (1 + G = v) the loop goes unstable for actuator gain 1/(1 − v).
+    The Lagrange-dual LQG bound has its minimum at DC (which is why the design refuses it)."""
+    import math
+
+    from codegen.hinf import central_controller
+    from codegen.weights import weighted_plant
+
     dp = paper_result.plant
-    dc = paper_result.discrete["lqg"]
-    m = paper_result.loops["lqg"].margins
+    weights = paper_design.searches["lqg"]["bound"]["weights"]
+    ctrl, _ = central_controller(weighted_plant(paper_design.plant, weights, allow_zero=True),
+                                 math.inf, "bound", "")
+    dc = dz.controller_to_firmware(ctrl, paper_design.plant.Dyu, dp.dt)
+    m = dz.loop_margins(dp, dc)
+    assert m.vector < dz.VECTOR_MARGIN_MIN
     if m.freq_rad_s > 1e-2:
-        pytest.skip("the LQG minimum is not at DC for this design")
+        pytest.skip("the LQG bound's minimum is not at DC for this design")
 
     def radius(k):
         scaled = dz.DiscreteController("k", dc.A, dc.B, k * dc.C, k * dc.D, dc.E, dc.dt)

@@ -1,0 +1,145 @@
+"""Every design must be implementable at the firmware rate, on vehicles a user could make.
+
+The searches pick C1, C2 and LQG on the continuous closed loop; a candidate is accepted only if
+the back end's own discretisation gives a sampled loop with max|λ| ≤ SAMPLED_RADIUS_MAX and an
+actuator vector margin ≥ VECTOR_MARGIN_MIN (codegen.discretize.sampled_loop_check). Before that
+requirement, the paper car with ms = 420 kg, ks = 21000 N/m gave a C2 whose sampled loop had
+max|λ| = 1.72 (exit 3), and the LQG bound had vector margin 0.021 (3 % more actuator gain made the
+sampled loop unstable). Each full design takes ~6 s: three vehicles here, the paper one elsewhere.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from codegen import cli
+from codegen import discretize as dz
+from codegen.analysis import Scenarios, assess
+from codegen.hinf import central_controller
+from codegen.pipeline import run
+from codegen.vehicle import DEFAULT_VEHICLE
+from codegen.weight_search import SearchSettings, search
+from codegen.weights import weighted_plant
+
+CONTROLLERS = ("c1", "c2", "lqg")
+
+
+@pytest.fixture(autouse=True)
+def _single_thread_blas():
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+def make_vehicle(tmp_path: Path, name: str, **values: float) -> Path:
+    """The paper vehicle file with some [vehicle] values replaced."""
+    text = DEFAULT_VEHICLE.read_text()
+    for key, value in values.items():
+        text, count = re.subn(rf"^{key} = [0-9.]+", f"{key} = {float(value)!r}", text,
+                              flags=re.MULTILINE)
+        assert count == 1, key
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def assert_implementable(loops: dict[str, dict]) -> None:
+    for name in CONTROLLERS:
+        loop = loops[name]
+        assert loop["spectral_radius"] <= dz.SAMPLED_RADIUS_MAX, name
+        assert loop["actuator_vector_margin"] >= dz.VECTOR_MARGIN_MIN, name
+
+
+def test_heavy_vehicle_designs_through_the_cli(tmp_path, capsys):
+    """The reported failure: C2's sampled loop unstable at 1 kHz, `python -m codegen` exit 3."""
+    vehicle = make_vehicle(tmp_path, "heavy", sprung_mass_kg=420,
+                           suspension_stiffness_N_per_m=21000)
+    build = tmp_path / "build"
+    code = cli.main(["--vehicle", str(vehicle), "--check", "--quiet", "--build-dir", str(build)])
+    assert code in (0, 1), capsys.readouterr().err   # 1: differs from the paper car's tables
+    doc = json.loads((build / "summary.json").read_text())
+    assert_implementable(doc["discrete_loops"])
+    design = doc["design"]
+    rms = design["rms_body_acc_m_s2"]
+    assert max(rms[n] for n in CONTROLLERS) < rms["passive"]
+    # the unstable candidates were seen and rejected, with the reason in the table
+    c2 = [r for r in design["search_table"] if r["design"] == "c2"]
+    unstable = [r for r in c2 if r["verdict"].startswith("rejected: sampled loop at 1000 Hz "
+                                                         "unstable")]
+    assert unstable and all(r["sampled_max_abs_lambda"] > 1 for r in unstable)
+    chosen = [r for r in c2 if r["verdict"].startswith("CHOSEN")]
+    assert len(chosen) == 1 and chosen[0]["sampled_vector_margin"] >= dz.VECTOR_MARGIN_MIN
+
+
+@pytest.mark.parametrize("values", [
+    # soft and light; heavy body on a soft spring with a stiff tyre (both broke the LQG dual)
+    {"sprung_mass_kg": 250, "suspension_stiffness_N_per_m": 12000,
+     "suspension_damping_Ns_per_m": 600, "tire_stiffness_N_per_m": 150000},
+    {"sprung_mass_kg": 500, "suspension_stiffness_N_per_m": 12000,
+     "suspension_damping_Ns_per_m": 600, "tire_stiffness_N_per_m": 250000},
+], ids=["light-soft", "heavy-soft-stiff-tyre"])
+def test_other_plausible_vehicles_design(tmp_path, values):
+    result = run(make_vehicle(tmp_path, "v", **values), progress=None)
+    for name in CONTROLLERS:
+        loop = result.loops[name]
+        assert loop.spectral_radius <= dz.SAMPLED_RADIUS_MAX, name
+        assert loop.margins.vector >= dz.VECTOR_MARGIN_MIN, name
+    metrics = result.design.linear_metrics
+    for name in CONTROLLERS:
+        assert metrics[name]["worst_ratio"] <= 1.0
+        assert metrics[name]["rms"]["body_acc_m_s2"] < metrics["passive"]["rms"]["body_acc_m_s2"]
+    assert result.quantized_loop.spectral_radius <= dz.SAMPLED_RADIUS_MAX
+
+
+def test_paper_design_is_implementable_with_margin(paper_result):
+    loops = {n: {"spectral_radius": lp.spectral_radius, "actuator_vector_margin":
+                 lp.margins.vector} for n, lp in paper_result.loops.items()}
+    assert_implementable(loops)
+    assert paper_result.quantized_loop.margins.vector >= dz.VECTOR_MARGIN_MIN
+
+
+def test_lqg_keeps_the_bound_and_delivers_a_robust_neighbour(paper_design):
+    """The Lagrange-dual bound (every linear controller under the random-road limits) stays
+    reported; the LQG delivered is the dual optimum with the stroke limit tightened just enough
+    for the sampled-loop margin, within 1 % of the bound."""
+    lqg = paper_design.searches["lqg"]
+    bound = lqg["bound"]
+    assert bound["sampled_vector_margin"] < dz.VECTOR_MARGIN_MIN      # the fragile bound
+    assert 0 < lqg["stroke_limit_scale"] < 1
+    assert lqg["sampled_vector_margin"] >= dz.VECTOR_MARGIN_MIN
+    rms = paper_design.summary()["rms_body_acc_m_s2"]
+    assert bound["rms_body_acc_m_s2"] == paper_design.checks["lqg_bound_rms_body_acc_m_s2"]
+    assert bound["rms_body_acc_m_s2"] <= min(rms["c1"], rms["c2"], rms["lqg"]) + 1e-9
+    assert rms["lqg"] <= 1.01 * bound["rms_body_acc_m_s2"]
+
+
+def test_search_never_chooses_a_refused_candidate(paper_design):
+    """The implementability callback's refusals are recorded and respected (fake refusal rule:
+    force weight below 1)."""
+    plant, v = paper_design.plant, paper_design.vehicle
+    scen = Scenarios(3.0, 0.05, 8.0, 30.0, 3.0, 1e-3)
+
+    refuse: dict[int, bool] = {}
+
+    def synth(weights, _backoff):
+        ctrl = central_controller(weighted_plant(plant, weights), math.inf, "l", "")[0]
+        refuse[id(ctrl)] = weights["force"] < 1.0
+        return ctrl, {}
+
+    def implementable(ctrl, full):
+        return ("sampled: fake refusal" if refuse[id(ctrl)] else None), {"full": float(full)}
+
+    r = search("l", synth, lambda c, b: assess(plant, c, v, scen, b), None,
+               SearchSettings(0.01, 100.0, 0.5, 80), lambda _m: None,
+               implementable=implementable)
+    assert r.best.weights["force"] >= 1.0
+    refused = [c for c in r.table if c.verdict == "rejected: sampled: fake refusal"]
+    assert refused and all(c.weights["force"] < 1.0 for c in refused)
+    assert all(not c.feasible for c in refused)
+    assert np.isfinite(r.best.objective) and r.best.info["full"] == 1.0
