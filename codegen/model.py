@@ -1,14 +1,17 @@
 """Quarter-car and road model of the paper (Eqs. 1–8) as a continuous generalised plant.
 
 States ``x = [zs − zu, żs, zu − zr, żu, zr]``, control ``u = fa`` (N, pushes body and wheel apart),
-exogenous inputs ``w = [W, n_d, n_a]``: the road's unit-intensity white noise ``W`` of Eq. 6 and the
-two sensor noises, each normalised to unit intensity. The equations are
+exogenous inputs ``w = [w_r, n_d, n_a]``, each of unit (two-sided) intensity: the road noise and the
+two sensor noises. The equations are
 
     z̈s = (−ks (zs−zu) − cs (żs−żu) + fa) / ms                                   (Eq. 1)
     z̈u = ( ks (zs−zu) + cs (żs−żu) − kt (zu−zr) − fa) / mu                       (Eq. 2)
-    żr = −a1 zr + b1 W                                                           (Eq. 6)
+    żr = −a1 zr + b1 W,    W = w_r / √2                                          (Eq. 6)
 
-so ``ẋ = A x + Bw w + Bu u``. Measurements ``y = Cy x + Dyu u + Dyw w``: the height sensor
+so ``ẋ = A x + Bw w + Bu u``. ISO 8608's G_d(n) is a one-sided PSD; Eq. 6 reproduces it only when W
+has one-sided PSD 1, i.e. two-sided intensity ½ (with unit intensity the road would carry 2 G_d and
+every RMS would be √2 too high). Hence the road enters through ``b1 / √2`` (``Plant.road_gain``) and
+Var zr = π n0² G_q / (2 nc), the ISO value (10.0 mm on class B). Measurements ``y = Cy x + Dyu u + Dyw w``: the height sensor
 ``zs − zu`` and the accelerometer ``z̈s`` (which sees the force directly, ``Dyu = [0, 1/ms]``).
 A sampled white noise of RMS σ at period T has the same low-frequency spectrum as a continuous white
 noise of intensity σ² T, so the normalised noise enters through ``Dyw = diag(σ_d √T, σ_a √T)``.
@@ -37,7 +40,7 @@ class Plant:
     """Continuous quarter car + road, states x = [zs−zu, żs, zu−zr, żu, zr] (Eqs. 1–8).
 
     ``ẋ = A x + Bw w + Bu u``, ``y = Cy x + Dyu u + Dyw w``, ``z = Cz x + Dzu u`` with
-    ``w = [W, n_d, n_a]`` (unit intensities), ``u = fa`` (N), ``y = [zs−zu (m), z̈s (m/s²)]`` and
+    ``w = [w_r, n_d, n_a]`` (unit intensities), ``u = fa`` (N), ``y = [zs−zu (m), z̈s (m/s²)]`` and
     ``z = [z̈s, (zs−zu)/Smax, kt(zu−zr)/((ms+mu)g), fa/Fmax]`` (unweighted).
     """
 
@@ -53,6 +56,11 @@ class Plant:
     speed: float       # m/s
     a1: float          # road filter pole (1/s), Eq. 6
     b1: float          # road filter gain (m/√s), Eq. 6
+
+    @property
+    def road_gain(self) -> float:
+        """Gain b1/√2 from the unit-intensity road noise w_r to żr (W of Eq. 6 has intensity ½)."""
+        return self.b1 / np.sqrt(2.0)
 
     @property
     def nx(self) -> int:
@@ -88,7 +96,8 @@ def quarter_car(vehicle: Vehicle, road_class: str, speed: float) -> Plant:
     ])
     root_t = np.sqrt(vehicle.dt)
     Bw = np.zeros((5, 3))
-    Bw[2, 0], Bw[4, 0] = -b1, b1
+    road_gain = b1 / np.sqrt(2.0)            # Plant.road_gain: W = w_r/√2 (ISO 8608 one-sided)
+    Bw[2, 0], Bw[4, 0] = -road_gain, road_gain
     Bu = np.array([[0.0], [1.0 / ms], [0.0], [-1.0 / mu], [0.0]])
     body_acc_row = A[1:2, :]
     Cy = np.vstack([[1.0, 0.0, 0.0, 0.0, 0.0], body_acc_row])
@@ -130,9 +139,9 @@ def bump_profile(t: np.ndarray, height: float, length: float, speed: float
 
 
 def road_noise_for_profile(plant: Plant, zr: np.ndarray, zr_dot: np.ndarray) -> np.ndarray:
-    """The W(t) that makes the road state of Eq. 6 follow a given profile exactly.
+    """The road input w_r(t) that makes the road state of Eq. 6 follow a given profile exactly.
 
-    From ``żr = −a1 zr + b1 W``: ``W = (żr + a1 zr) / b1``. Driving the plant with this W (and
-    ``x5(0) = zr(0)``) reproduces a deterministic road such as the bump with the same model.
+    From ``żr = −a1 zr + road_gain·w_r``: ``w_r = (żr + a1 zr) / road_gain``. Driving the plant with
+    this input (and ``x5(0) = zr(0)``) reproduces a deterministic road such as the bump.
     """
-    return (np.asarray(zr_dot) + plant.a1 * np.asarray(zr)) / plant.b1
+    return (np.asarray(zr_dot) + plant.a1 * np.asarray(zr)) / plant.road_gain

@@ -70,7 +70,7 @@ def test_every_limit_holds_in_an_independent_closed_loop(paper_design, name):
     # bump: python-control's simulator, the road filter driven so that its state is the bump
     t = np.arange(0.0, 3.0, 5e-4)
     zr, zr_dot = bump_profile(t, 0.05, 8.0, 30.0)
-    W = (zr_dot + d.plant.a1 * zr) / d.plant.b1
+    W = (zr_dot + d.plant.a1 * zr) / d.plant.road_gain
     resp = control.forced_response(loop, t, np.vstack([W, np.zeros((2, len(t)))]))
     peaks = np.max(np.abs(resp.outputs), axis=1) * [1, v.s_max, v.static_load, v.f_max]
     assert peaks[1] <= v.s_max and peaks[2] <= v.static_load and peaks[3] <= v.f_max

@@ -83,10 +83,12 @@ def test_sensor_noise_is_the_sampled_noise_as_an_intensity(plant, vehicle):
 
 
 def test_road_variance_is_that_of_the_first_order_filter(plant):
-    """ż_r = −a1 z_r + b1 W  →  Var z_r = b1² / (2 a1)."""
+    """ż_r = −a1 z_r + (b1/√2) w_r  →  Var z_r = b1² / (4 a1), the ISO 8608 variance."""
     A, B = plant.A[4:, 4:], plant.Bw[4:, :1]
     var = -(B @ B.T) / (2 * A)
-    assert var.item() == pytest.approx(plant.b1 ** 2 / (2 * plant.a1))
+    assert var.item() == pytest.approx(plant.road_gain ** 2 / (2 * plant.a1))
+    # ISO 8608: the one-sided G_d(n) = G_q n0²/(n² + nc²) integrates to π n0² G_q / (2 nc)
+    assert var.item() == pytest.approx(math.pi * 0.1 ** 2 * 64e-6 / (2 * 0.01))
 
 
 def test_passive_rms_matches_frequency_domain_integration(plant, vehicle):

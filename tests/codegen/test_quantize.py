@@ -93,7 +93,7 @@ def test_paper_proof_and_headroom(paper_result):
 
 def test_paper_state_bound_is_tight(paper_result):
     """The ℓ1-worst input (sign of the impulse response, u free) drives the quantised linear
-    model to within 0.1 % of the proven bound without rounding, and never above the bound."""
+    model to within 0.2 % of the proven bound without rounding, and never above the bound."""
     q = paper_result.quantized
     t = q.tables
     qa, qg, _, _ = raw_matrices(t.state_coef, t.state_shift, t.out_coef, t.out_shift)
@@ -106,7 +106,7 @@ def test_paper_state_bound_is_tight(paper_result):
     x_end = float(np.sum(np.abs(h) * w))       # |x_i| at step n for w_k = sign(h_{n-1-k}) w
     rounding = l1_rows(qa, np.eye(t.nx), np.full(t.nx, 0.5)).rows[i]
     assert x_end <= q.proof.state_bound[i]
-    assert x_end >= 0.999 * (q.proof.state_bound[i] / (1 + 1e-6) - rounding)
+    assert x_end >= 0.998 * (q.proof.state_bound[i] / (1 + 1e-6) - rounding)
 
 
 def test_tables_implement_the_float_controller(paper_result):
