@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -95,6 +96,14 @@ def _guest_script(command: list[str], rc_file: Path, env: dict[str, str]) -> str
     ])
 
 
+def _relay(pipe) -> None:
+    """Copy the VM's console output to our stdout as it comes."""
+    out = sys.stdout.buffer
+    for chunk in iter(lambda: pipe.read1(65536), b""):
+        out.write(chunk)
+        out.flush()
+
+
 def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
               env: dict[str, str] | None = None) -> int:
     """Boot one VM with ``vcan0`` up, run ``command`` in the repository root, return its exit code.
@@ -134,10 +143,16 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
         if os.environ.get("HIL_VM_KVM") != "1":
             vng.insert(3, "--disable-kvm")
         host_env = {**os.environ, "PATH": f"{VENV_BIN}:{os.environ.get('PATH', '/usr/bin:/bin')}"}
+        # QEMU opens the console files with O_TRUNC: handed a redirected stdout it would wipe
+        # what the caller wrote there before, so the guest's output comes through a pipe.
         proc = subprocess.Popen(vng, env=host_env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 start_new_session=True)
+        relay = threading.Thread(target=_relay, args=(proc.stdout,), daemon=True)
+        relay.start()
         try:
             vng_rc = proc.wait(timeout=timeout_s)
+            relay.join(5.0)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, 9)
             proc.wait()
