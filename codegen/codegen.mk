@@ -5,7 +5,7 @@ CODEGEN_DBC     := firmware/protocol/suspension.dbc
 CODEGEN_SOURCES := $(wildcard codegen/*.py) $(VEHICLE) $(CODEGEN_DBC) $(VENV_STAMP)
 CODEGEN_BUILD   := $(BUILD)/codegen
 GOLDEN_DIR      := $(CODEGEN_BUILD)/golden
-GOLDEN_NAMES    := step random_road square_fullscale random_int16 saturating
+GOLDEN_NAMES    := step random_road square_fullscale square_in_range random_int16 saturating
 GOLDEN_CSV      := $(GOLDEN_NAMES:%=$(GOLDEN_DIR)/%.csv)
 DESIGN_JSON     := $(CODEGEN_BUILD)/design.json
 

@@ -6,7 +6,10 @@ sequence, header ``defl_raw,acc_raw,force_raw,force_float_N``, one row per step 
 * ``step``: deflection step of 10 mm (acc 0) held for 2 s;
 * ``random_road``: the sensor samples (rounded to counts) of the float closed loop on the design
   road (class and speed of the vehicle file) with sensor noise, 5 s;
-* ``square_fullscale``: both inputs full-scale int16 square waves (periods 40 and 14 steps);
+* ``square_fullscale``: both inputs full-scale int16 square waves (periods 40 and 14 steps), the
+  extreme states of the overflow proof (the force sits in the clamp);
+* ``square_in_range``: square waves of 1 mm and 0.5 m/s² (periods 400 and 120 steps), large steps
+  that keep the force out of the clamp, so every output count is compared;
 * ``random_int16``: independent uniform int16 samples;
 * ``saturating``: acceleration held at +/- full scale for 400-step blocks, which drives the force
   into the clamp both ways.
@@ -85,12 +88,16 @@ def sequences(dp: DiscretePlant, dc: DiscreteController, input_scale, force_limi
     step[:, 0] = round(0.01 / input_scale[0])
     square = np.column_stack([np.where((k // 20) % 2, INT16_MIN, INT16_MAX),
                               np.where((k // 7) % 2, INT16_MAX, INT16_MIN)])
+    square_in_range = np.column_stack([
+        np.where((k // 200) % 2, -1, 1) * round(0.001 / input_scale[0]),
+        np.where((k // 60) % 2, 1, -1) * round(0.5 / input_scale[1])])
     saturating = np.zeros((2000, 2), np.int64)
     saturating[:, 1] = np.where((k // 400) % 2, INT16_MIN, INT16_MAX)
     return {
         "step": step,
         "random_road": closed_loop_sensors(dp, dc, input_scale, force_limit, 5000),
         "square_fullscale": square.astype(np.int64),
+        "square_in_range": square_in_range.astype(np.int64),
         "random_int16": rng.integers(INT16_MIN, INT16_MAX + 1, size=(2000, 2)),
         "saturating": saturating,
     }

@@ -269,7 +269,7 @@ def slicot_gamma_opt(gp: GeneralisedPlant, rel_tol: float = 1e-4) -> float:
     """γ_opt from SLICOT SB10AD, as an independent cross-check of :func:`gamma_optimal`.
 
     SB10AD's own γ iteration (``job`` 1–3, what ``control.hinfsyn`` runs) is not trusted here: on
-    the quarter car its X-Riccati reciprocal condition is ~1e-14 and it returns a γ that its own
+    the quarter car its X-Riccati reciprocal condition is ~1e-13 and it returns a γ that its own
     controller misses by orders of magnitude. So γ is bisected here with SB10AD in ``job=4``
     (the γ-suboptimal controller at a given γ) and a γ counts as achieved only when SB10AD
     returns a controller whose closed loop is stable with ‖T_zw‖∞ ≤ γ (AB13DD). SB10AD is fed

@@ -11,8 +11,9 @@ two sensor noises. The equations are
 so ``ẋ = A x + Bw w + Bu u``. ISO 8608's G_d(n) is a one-sided PSD; Eq. 6 reproduces it only when W
 has one-sided PSD 1, i.e. two-sided intensity ½ (with unit intensity the road would carry 2 G_d and
 every RMS would be √2 too high). Hence the road enters through ``b1 / √2`` (``Plant.road_gain``) and
-Var zr = π n0² G_q / (2 nc), the ISO value (10.0 mm on class B). Measurements ``y = Cy x + Dyu u + Dyw w``: the height sensor
-``zs − zu`` and the accelerometer ``z̈s`` (which sees the force directly, ``Dyu = [0, 1/ms]``).
+Var zr = π n0² G_q / (2 nc), the ISO value (10.0 mm on class B).
+Measurements ``y = Cy x + Dyu u + Dyw w``: the height sensor ``zs − zu`` and the accelerometer
+``z̈s`` (which sees the force directly, ``Dyu = [0, 1/ms]``).
 A sampled white noise of RMS σ at period T has the same low-frequency spectrum as a continuous white
 noise of intensity σ² T, so the normalised noise enters through ``Dyw = diag(σ_d √T, σ_a √T)``.
 Outputs ``z = Cz x + Dzu u`` (no direct ``w`` term):

@@ -72,7 +72,7 @@ def test_golden_cli_writes_the_csv_files(tmp_path, reuse_design):
     assert golden.main(["--out", str(tmp_path), "--quiet"]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["random_int16.csv", "random_road.csv", "saturating.csv",
-                     "square_fullscale.csv", "step.csv"]
+                     "square_fullscale.csv", "square_in_range.csv", "step.csv"]
     lines = (tmp_path / "step.csv").read_text().splitlines()
     assert lines[0] == "defl_raw,acc_raw,force_raw,force_float_N" and len(lines) == 2001
     assert golden.main(["--vehicle", str(tmp_path / "none.toml"), "--out", str(tmp_path)]) == 2

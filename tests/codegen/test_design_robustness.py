@@ -4,8 +4,9 @@ The searches pick C1, C2 and LQG on the continuous closed loop; a candidate is a
 the back end's own discretisation gives a sampled loop with max|λ| ≤ SAMPLED_RADIUS_MAX and an
 actuator vector margin ≥ VECTOR_MARGIN_MIN (codegen.discretize.sampled_loop_check). Before that
 requirement, the paper car with ms = 420 kg, ks = 21000 N/m gave a C2 whose sampled loop had
-max|λ| = 1.72 (exit 3), and the LQG bound had vector margin 0.021 (3 % more actuator gain made the
-sampled loop unstable). Each full design takes ~6 s: three vehicles here, the paper one elsewhere.
+max|λ| = 1.72 (exit 3), and the LQG bound had almost no vector margin (a few per cent more
+actuator gain made the sampled loop unstable). Each full design takes ~6 s: three vehicles
+here, the paper one elsewhere.
 """
 
 from __future__ import annotations
