@@ -8,7 +8,7 @@ HIL_BUS    ?= auto
 # A VEHICLE given on the command line or in the environment means: regenerate for it first.
 HIL_VEHICLE_GIVEN := $(filter command line environment,$(origin VEHICLE))
 
-.PHONY: hil test-hil bench-hil bench-parts
+.PHONY: hil test-hil bench-hil
 
 # make hil SCENARIO=name [VEHICLE=file] [CONTROLLER=firmware|float|c2|lqg|passive|fixed]
 hil: $(VENV_STAMP)
@@ -27,6 +27,5 @@ test-hil: $(VENV_STAMP) firmware design-json
 	$(PY) -m pytest -q -m "not bus" tests/hil
 	$(PY) -m hil.vm -- $(PY) -m pytest -q -m bus tests/hil
 
-bench-parts: bench-hil
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.vm -- $(PY) -m hil.bus_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json
