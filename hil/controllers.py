@@ -57,8 +57,21 @@ class ControllerLink(Protocol):
 NO_FRAMES = {"sent": 0, "received": 0, "lost": 0, "e2e_errors": 0}
 
 
+class InProcessLink:
+    """What every controller run inside the bench process shares: no bus, no frames, no timing."""
+
+    def frames(self) -> dict:
+        return dict(NO_FRAMES)
+
+    def timing(self) -> dict | None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
 @dataclass
-class StateSpaceLink:
+class StateSpaceLink(InProcessLink):
     """Float discrete controller (module docstring), the design as the bench's reference."""
 
     name: str
@@ -97,17 +110,8 @@ class StateSpaceLink:
         self.x = self.a @ self.x + self.b @ y + self._e * u
         return u
 
-    def frames(self) -> dict:
-        return dict(NO_FRAMES)
 
-    def timing(self) -> dict | None:
-        return None
-
-    def close(self) -> None:
-        pass
-
-
-class FixedLink:
+class FixedLink(InProcessLink):
     """The fixed-point controller, bit-exact with the C core (``codegen.fixedpoint``).
 
     Sensor readings are turned back into their raw DBC counts (they are exact multiples of the
@@ -137,14 +141,6 @@ class FixedLink:
             raw.append(round(counts))
         return self.controller.step(*raw) * self.force_scale
 
-    def frames(self) -> dict:
-        return dict(NO_FRAMES)
-
-    def timing(self) -> dict | None:
-        return None
-
-    def close(self) -> None:
-        pass
 
 
 @dataclass(frozen=True)

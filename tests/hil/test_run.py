@@ -10,7 +10,7 @@ import scipy.linalg
 
 from codegen.iso8608 import road_coefficients
 from hil import scenarios
-from hil.controllers import NO_FRAMES
+from hil.controllers import InProcessLink
 from hil.plant import continuous_model
 from hil.run import OUTPUT_FILES, run_scenario, simulate
 from hil.sensors import SensorSet
@@ -20,7 +20,7 @@ METRICS_KEYS = {"scenario", "controller", "duration_s", "dt_s", "rms", "peak", "
 SIGNAL_KEYS = {"body_acc", "susp_defl", "tire_defl", "tire_load", "force"}
 
 
-class ConstantForce:
+class ConstantForce(InProcessLink):
     """A controller that pushes with a fixed force and remembers what it was given."""
 
     name = "constant"
@@ -32,15 +32,6 @@ class ConstantForce:
     def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
         self.seen.append((susp_defl_m, body_acc_m_s2))
         return self.force
-
-    def frames(self) -> dict:
-        return dict(NO_FRAMES)
-
-    def timing(self) -> dict | None:
-        return None
-
-    def close(self) -> None:
-        pass
 
 
 class FailingLink(ConstantForce):
