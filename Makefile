@@ -14,6 +14,8 @@ VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
 .PHONY: help venv demo test lint bench bench-design clean
+# Keep intermediate objects: the pattern-rule chains would otherwise delete them after each build.
+.SECONDARY:
 
 help:
 	@echo "make demo        regenerate, build, run the bench scenarios and print the comparison"

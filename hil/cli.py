@@ -30,6 +30,7 @@ DEMO_SCENARIOS = ("class-b-30", "bump")
 DEMO_CONTROLLERS = ("firmware", "c2", "passive")
 # Issue #4: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
 REL_ERR_LIMIT = 0.01
+C1_IMPLEMENTATIONS = ("firmware", "fixed")  # what 'vs float' is an error of
 CHECK_FAILED = 3  # exit code of a demo whose runs completed but missed REL_ERR_LIMIT
 PROGRESS_MIN_STEPS = 5000
 
@@ -256,7 +257,7 @@ def format_table(results: list[dict]) -> str:
                       if base and r["controller"] != "passive" else f"{'-':>8}")
         ref = r.get("reference")
         vs_float = (f"{100 * ref['rel_err']:8.4f}%" if ref and ref["rel_err"] is not None
-                    and r["controller"] != "float" else f"{'-':>9}")
+                    and r["controller"] in C1_IMPLEMENTATIONS else f"{'-':>9}")
         lines.append(
             f"{r['scenario']:<12} {r['controller']:<10} {rms['body_acc']:8.3f} "
             f"{1e3 * rms['susp_defl']:9.2f} {rms['tire_load']:9.1f} {rms['force']:7.1f} "
@@ -264,7 +265,8 @@ def format_table(results: list[dict]) -> str:
             f"{pk['force']:7.1f} {_verdict(ok['stroke_ok']):>6} {_verdict(ok['tire_load_ok']):>5} "
             f"{_verdict(ok['force_ok']):>5} {vs_passive} {vs_float}")
     lines.append("constraints judged on 3·RMS for random roads, peaks for bumps; "
-                 "'vs float' = |ΔRMS body acc.| against the float design in lock-step")
+                 "'vs float' = |ΔRMS body acc.| of the C1 implementations against the float\n"
+                 "design on the same road and noise (metrics.json has it for every run)")
     return "\n".join(lines)
 
 
