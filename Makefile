@@ -13,7 +13,7 @@ BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
-.PHONY: help venv demo test lint bench bench-design clean
+.PHONY: help system-deps venv demo test lint bench bench-design clean
 # Keep intermediate objects: the pattern-rule chains would otherwise delete them after each build.
 .SECONDARY:
 
@@ -28,8 +28,12 @@ help:
 	@echo "make hil SCENARIO=name [VEHICLE=file]   one bench run over CAN"
 	@echo "make bench       speed and size figures into build/bench/results.json"
 
+# Debian packages (compilers, QEMU, a kernel with vcan, can-utils): installed when missing.
+system-deps:
+	@.ci/system-deps
+
 venv: $(VENV_STAMP)
-$(VENV_STAMP): requirements.txt
+$(VENV_STAMP): requirements.txt | system-deps
 	python3 -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
 	$(VENV)/bin/pip install -q -r requirements.txt
@@ -41,13 +45,13 @@ include hil/hil.mk
 include hil/sim.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
-demo: $(VENV_STAMP) regen firmware design-json
+demo: system-deps $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check codegen hil tests firmware/ports/cortex-m4
 
-test: lint regen-check test-codegen test-firmware cross-test test-hil
+test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
 
 # Each part writes build/bench/<part>.json; results.json is their union, keyed by part.

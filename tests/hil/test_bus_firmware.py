@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +24,8 @@ from hil.run import run_scenario
 
 DURATION_S = 5.0
 REL_ERR_LIMIT = 0.01
+# Kept after the run (not a temporary directory) so that the metrics the tests checked can be read.
+RESULTS = Path(__file__).resolve().parents[2] / "build" / "hil" / "tests"
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +39,13 @@ def real_design(vehicle):
 
 @pytest.mark.bus
 @pytest.mark.parametrize("name", ["class-b-30", "bump"])
-def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface, ecu_binary,
-                                           tmp_path):
+def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface, ecu_binary):
     scenario = scenarios.build(name, vehicle)
-    log = tmp_path / "bus.log"
+    out = RESULTS / name
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "bus.log"
     with firmware_link(can_iface, log_path=log, period_s=vehicle.dt, binary=ecu_binary) as link:
-        result = run_scenario(scenario, link, vehicle, out_dir=tmp_path, duration=DURATION_S,
+        result = run_scenario(scenario, link, vehicle, out_dir=out, duration=DURATION_S,
                               seed=1, reference=real_design.link("float"), plots=False)
     n = round(DURATION_S / vehicle.dt)
     assert result["duration_s"] == pytest.approx(DURATION_S)
@@ -68,7 +72,7 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     forces = [f for f in parsed if f.frame_id == 0x200]
     assert len(forces) == n and all(f.data[0] == frame_crc(0x200, f.data) for f in forces)
     logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
-    with np.load(tmp_path / "trace.npz") as trace:
+    with np.load(out / "trace.npz") as trace:
         assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
     decoded = subprocess.run(["cantools", "decode", str(DBC_PATH)], stdin=log.open(),
                              capture_output=True, text=True, check=True).stdout
