@@ -30,6 +30,7 @@ property and sign are checked.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,6 +189,18 @@ def riccati_pair(gp: GeneralisedPlant, gamma: float) -> RiccatiPair:
     return RiccatiPair(gamma, X, Y, F, L, x_res, y_res)
 
 
+def bisect_boundary(achievable: Callable[[float], bool], lo: float, hi: float, rel_tol: float
+                    ) -> tuple[float, float]:
+    """Shrink ``lo < hi`` (lo not achievable, hi achievable) to ``hi − lo ≤ rel_tol · hi``."""
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        if achievable(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
+
+
 def gamma_optimal(gp: GeneralisedPlant, rel_tol: float = 1e-4, guess: float | None = None
                   ) -> tuple[float, float]:
     """Bisect γ to ``(hi − lo) ≤ rel_tol · hi``; returns ``(lo, hi)`` with hi achievable.
@@ -220,13 +233,7 @@ def gamma_optimal(gp: GeneralisedPlant, rel_tol: float = 1e-4, guess: float | No
         hi, lo, widen = lo, lo / (widen * widen), widen * widen
         if lo < 1e-30:
             raise SynthesisError("gamma_optimal: every gamma down to 1e-30 is achievable")
-    while hi - lo > rel_tol * hi:
-        mid = 0.5 * (lo + hi)
-        if achievable(mid):
-            hi = mid
-        else:
-            lo = mid
-    return lo, hi
+    return bisect_boundary(achievable, lo, hi, rel_tol)
 
 
 def central_controller(gp: GeneralisedPlant, gamma: float, name: str, description: str
@@ -310,10 +317,4 @@ def slicot_gamma_opt(gp: GeneralisedPlant, rel_tol: float = 1e-4) -> float:
         hi, lo = lo, lo / 2.0
         if lo < 1e-30:
             raise SynthesisError("slicot_gamma_opt: SB10AD achieves every gamma down to 1e-30")
-    while hi - lo > rel_tol * hi:
-        mid = 0.5 * (lo + hi)
-        if achieved(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    return bisect_boundary(achieved, lo, hi, rel_tol)[1]
