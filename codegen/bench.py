@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from codegen import emit
+from codegen.cli import write_json
 from codegen.fixedpoint import FixedController
 from codegen.pipeline import InputError, run
 
@@ -53,8 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         "acc_headroom_bits": result.quantized.proof.acc_headroom_bits,
         "min_state_headroom_bits": min(result.quantized.proof.state_headroom_bits),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    write_json(args.out, doc)
     print(json.dumps(doc, indent=1))
     return 0
 

@@ -46,7 +46,8 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _write_json(path: Path, doc: dict) -> None:
+def write_json(path: Path, doc: dict) -> None:
+    """Write ``doc`` to ``path`` whole or not at all (temporary file, then rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1, sort_keys=False) + "\n", encoding="utf-8")
@@ -66,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: design failed: {exc}", file=sys.stderr)
         return 3
     doc = summary(result)
-    _write_json(args.build_dir / "design.json", design_json(result))
-    _write_json(args.build_dir / "summary.json", doc)
+    write_json(args.build_dir / "design.json", design_json(result))
+    write_json(args.build_dir / "summary.json", doc)
     if say:
         print(table(doc))
     if args.reports_only:

@@ -17,6 +17,7 @@ from pathlib import Path
 from threadpoolctl import threadpool_limits
 
 from codegen.analysis import bump_peaks, random_road_rms
+from codegen.cli import write_json
 from codegen.design import design_all
 from codegen.hinf import gamma_optimal, riccati_pair
 from codegen.lqg import lqg_bound
@@ -74,8 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         "rms_body_acc_m_s2": {k: round(v["rms"]["body_acc_m_s2"], 5)
                               for k, v in result.linear_metrics.items()},
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    write_json(args.out, doc)
     print(json.dumps(doc, indent=1))
     return 0
 
