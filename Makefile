@@ -49,7 +49,7 @@ demo: system-deps $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP)
-	$(VENV)/bin/ruff check codegen hil tests firmware/ports/cortex-m4
+	$(VENV)/bin/ruff check codegen hil bench tests firmware/ports/cortex-m4
 
 test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
@@ -62,7 +62,7 @@ bench: $(VENV_STAMP) bench-design bench-codegen bench-firmware bench-cross bench
 	@echo "make bench: figures in build/bench/results.json"
 
 bench-design: $(VENV_STAMP)
-	$(PY) -m codegen.design_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/design.json
+	$(PY) -m bench.design --vehicle $(VEHICLE) --out $(BUILD)/bench/design.json
 
 clean:
 	rm -rf build

@@ -7,14 +7,15 @@ Exit codes: 0 done (or up to date with --check), 1 stale (--check; the differing
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from codegen import emit
+from codegen.files import write_json
+from codegen.implement.quantize import QuantizationError
+from codegen.output import emit
+from codegen.output.summary import design_json, summary, table
 from codegen.pipeline import CONTROLLERS, InputError, run
-from codegen.quantize import QuantizationError
-from codegen.summary import design_json, summary, table
+from codegen.verify import golden
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -42,16 +43,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--reports-only", action="store_true",
                    help="write only design.json and summary.json (the bench's inputs); neither "
                         "write nor compare --out")
+    p.add_argument("--golden", type=Path, metavar="DIR",
+                   help="also write the golden vectors (one CSV per sequence) into DIR")
     p.add_argument("--quiet", action="store_true", help="print only errors and stale files")
     return p
-
-
-def write_json(path: Path, doc: dict) -> None:
-    """Write ``doc`` to ``path`` whole or not at all (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1, sort_keys=False) + "\n", encoding="utf-8")
-    tmp.replace(path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.build_dir / "summary.json", doc)
     if say:
         print(table(doc))
+    if args.golden:
+        for comp in result.comparisons.values():
+            path = golden.write_csv(args.golden / f"{comp.name}.csv", comp)
+            if say:
+                print(f"{path}: {len(comp.inputs)} steps, max |fixed - float| "
+                      f"{comp.max_error_N:.4f} N (bound {result.promise_N:.4f} N)")
     if args.reports_only:
         return 0
     if args.check:

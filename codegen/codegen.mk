@@ -2,7 +2,7 @@
 # Every target runs the whole back end (python -m codegen) on VEHICLE and the DBC.
 
 CODEGEN_DBC     := firmware/protocol/suspension.dbc
-CODEGEN_SOURCES := $(wildcard codegen/*.py) $(VEHICLE) $(CODEGEN_DBC) $(VENV_STAMP)
+CODEGEN_SOURCES := $(wildcard codegen/*.py codegen/*/*.py) $(VEHICLE) $(CODEGEN_DBC) $(VENV_STAMP)
 CODEGEN_BUILD   := $(BUILD)/codegen
 GOLDEN_DIR      := $(CODEGEN_BUILD)/golden
 GOLDEN_NAMES    := step random_road square_fullscale square_in_range random_int16 saturating
@@ -27,11 +27,12 @@ $(DESIGN_JSON): $(CODEGEN_SOURCES)
 
 golden: $(GOLDEN_CSV)
 $(GOLDEN_CSV) &: $(CODEGEN_SOURCES)
-	$(PY) -m codegen.golden --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(GOLDEN_DIR)
+	$(PY) -m codegen --reports-only --quiet --golden $(GOLDEN_DIR) --vehicle $(VEHICLE) \
+		--dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 
 test-codegen: $(VENV_STAMP)
 	$(PY) -m pytest -q tests/codegen
 
 bench-codegen: $(VENV_STAMP)
-	$(PY) -m codegen.bench --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(BUILD)/bench/codegen.json
+	$(PY) -m bench.codegen --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(BUILD)/bench/codegen.json
 

@@ -11,13 +11,22 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import discretize as dz
-from codegen import golden, protocol, realization
-from codegen.quantize import QuantizationError, Quantized, best_realization, tables_to_controller
-from codegen.vehicle import DEFAULT_VEHICLE, Vehicle, VehicleFileError, load_vehicle
+from codegen.analysis import discretize as dz
+from codegen.implement import realization
+from codegen.implement.quantize import (
+    QuantizationError,
+    Quantized,
+    best_realization,
+    tables_to_controller,
+)
+from codegen.inputs import protocol
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, Vehicle, VehicleFileError, load_vehicle
+from codegen.synthesis import design as synthesis
+from codegen.synthesis.design import DesignResult
+from codegen.verify import golden
 
 CONTROLLERS = ("c1", "c2", "lqg")
-HINF_QUANTIZED_REL_TOL = 0.01    # issue #2: quantised loop's H∞ norm within 1 % of the float one
+HINF_QUANTIZED_REL_TOL = 0.01    # quantised loop's H∞ norm within 1 % of the float one
 
 
 class InputError(ValueError):
@@ -48,7 +57,7 @@ class Result:
 
     vehicle: Vehicle
     protocol: protocol.Protocol
-    design: object
+    design: DesignResult
     firmware_controller: str
     discrete: dict[str, dz.DiscreteController]
     plant: dz.DiscretePlant
@@ -84,10 +93,11 @@ def check_loop(dp: dz.DiscretePlant, dc: dz.DiscreteController, plant, ctrl) -> 
 
 def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = None,
         firmware_controller: str = "c1", progress: Callable[[str], None] | None = print,
-        design_all: Callable | None = None) -> Result:
+        design_all: Callable[..., DesignResult] | None = None) -> Result:
     """Run the back end; bad input raises :class:`InputError` before anything is solved.
 
-    ``design_all`` defaults to :func:`codegen.design.design_all` (tests may pass another design).
+    ``design_all`` defaults to :func:`codegen.synthesis.design.design_all` (tests may pass another
+    design).
     """
     say = progress or (lambda _msg: None)
     if firmware_controller not in CONTROLLERS:
@@ -97,10 +107,8 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
         proto = protocol.load_protocol(vehicle, dbc_path or protocol.DEFAULT_DBC)
     except (VehicleFileError, protocol.ProtocolError) as exc:
         raise InputError(str(exc)) from exc
-    if design_all is None:
-        from codegen.design import design_all
     say(f"design: {vehicle.path.name}")
-    design = design_all(vehicle, say)
+    design = (design_all or synthesis.design_all)(vehicle, say)
     plant = design.plant
     dp = dz.plant_zoh(plant, vehicle.dt)
     discrete, loops = {}, {}

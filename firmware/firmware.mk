@@ -108,6 +108,6 @@ bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests $(FW_STACK_DIR
 
 # The executable over a real bus with can-utils (host vcan, else a VM; ~1 min under TCG).
 test-firmware-vcan: $(FW_OUT)/suspension-ecu $(VENV_STAMP)
-	$(PY) -m hil.vm -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
+	$(PY) -m hil.can.interface -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
 
 -include firmware/ports/cortex-m4/cortex-m4.mk

@@ -17,13 +17,16 @@ from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 
-from codegen.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
-from hil import scenarios
-from hil.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
-from hil.road import RoadError
-from hil.run import RunError, add_plots, progress_bar, run_scenario, sample_count
-from hil.scenarios import Scenario
-from hil.sensors import SensorError, SensorSet
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
+from hil import vm
+from hil.can import interface
+from hil.can import link as can_link
+from hil.sim import scenarios
+from hil.sim.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
+from hil.sim.road import RoadError
+from hil.sim.run import RunError, add_plots, progress_bar, run_scenario, sample_count
+from hil.sim.scenarios import Scenario
+from hil.sim.sensors import SensorError, SensorSet
 
 BUILD = Path(__file__).resolve().parent.parent / "build"
 DEMO_SCENARIOS = ("class-b-30", "bump")
@@ -82,7 +85,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="pace the firmware run at the sample period instead of lock-step")
     p.add_argument("--firmware-binary", type=Path, metavar="FILE",
-                   help="ECU executable (default: hil.bus's, build/firmware/suspension-ecu)")
+                   help="ECU executable (default: hil.can.link's, build/firmware/suspension-ecu)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -122,15 +125,6 @@ def default_out(scenario: str, controller: str) -> Path:
     return base if controller == "firmware" else base / controller
 
 
-def _bus_modules():
-    try:
-        from hil import bus, vm
-    except ImportError as exc:
-        raise RuntimeError(f"the CAN bus support (hil.bus, hil.vm) is not available: {exc}") \
-            from exc
-    return bus, vm
-
-
 def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None, int | None]:
     """(iface, None) to run here, or (None, exit code) when the command was re-run in the VM.
 
@@ -140,8 +134,7 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
         if args.realtime:
             raise UsageError("--realtime: only with the firmware controller (the bus link paces)")
         return None, None
-    bus, vm = _bus_modules()
-    iface = bus.resolve_bus(args.bus)
+    iface = interface.resolve_bus(args.bus)
     if iface == "vm":
         guest_argv = [*argv, "--no-plots"] if not args.no_plots else list(argv)
         sys.stdout.flush()  # ours before the guest's
@@ -182,9 +175,8 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
     progress = progress_bar(f"{scenario.name}/{controller}") if show else None
     with ExitStack() as stack:
         if controller == "firmware":
-            bus, _ = _bus_modules()
             kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
-            link = stack.enter_context(bus.firmware_link(
+            link = stack.enter_context(can_link.firmware_link(
                 iface, log_path=out_dir / "bus.log", realtime=args.realtime,
                 period_s=vehicle.dt, **kwargs))
         else:

@@ -1,6 +1,6 @@
 # make fragment included by the top-level Makefile (owner: bench bus and VM, docs/bench.md)
 # The bus runs on the host's vcan when there is (or can be made) one, else inside one virtme-ng VM
-# (python -m hil.vm); either way results land in build/ on the host.
+# (python -m hil.can.interface); either way results land in build/ on the host.
 
 SCENARIO   ?=
 CONTROLLER ?= firmware
@@ -25,7 +25,7 @@ endif
 # Host-side bench tests here, then every @pytest.mark.bus test in ONE bus session (VM here).
 test-hil: $(VENV_STAMP) firmware design-json
 	$(PY) -m pytest -q -m "not bus" tests/hil
-	$(PY) -m hil.vm -- $(PY) -m pytest -q -m bus tests/hil
+	$(PY) -m hil.can.interface -- $(PY) -m pytest -q -m bus tests/hil
 
 bench-hil: $(VENV_STAMP) firmware
-	$(PY) -m hil.vm -- $(PY) -m hil.bus_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json
+	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json

@@ -5,4 +5,4 @@
 
 # The bench's per-period work (plant, sensors, float reference) against the sample period.
 bench-sim: $(VENV_STAMP) design-json
-	$(PY) -m hil.sim_bench --vehicle $(VEHICLE) --out $(BUILD)/bench/hil-sim.json
+	$(PY) -m bench.sim --vehicle $(VEHICLE) --out $(BUILD)/bench/hil-sim.json

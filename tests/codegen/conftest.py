@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from codegen.vehicle import load_vehicle
+from codegen.inputs.vehicle import load_vehicle
 
 
 @pytest.fixture(scope="session")
 def paper_design():
     """design_all on the paper vehicle (the slow part, ~1 min), shared by every test."""
-    from codegen.design import design_all
+    from codegen.synthesis.design import design_all
 
     return design_all(load_vehicle(), lambda _msg: None)
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from codegen import cli
-from codegen.fixedpoint import FixedTables
-from codegen.vehicle import DEFAULT_VEHICLE
+from codegen.implement.fixedpoint import FixedTables
+from codegen.inputs.vehicle import DEFAULT_VEHICLE
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.fixture
 def reuse_design(monkeypatch, paper_design):
     """The CLI runs the full back end; only the (slow) design is taken from the session."""
-    monkeypatch.setattr("codegen.design.design_all", lambda _vehicle, _say: paper_design)
+    monkeypatch.setattr("codegen.synthesis.design.design_all", lambda _vehicle, _say: paper_design)
 
 
 def test_help_documents_every_option():
@@ -67,15 +67,17 @@ def test_missing_dbc_file(tmp_path, capsys):
 
 
 def test_golden_cli_writes_the_csv_files(tmp_path, reuse_design):
-    from codegen import golden
-
-    assert golden.main(["--out", str(tmp_path), "--quiet"]) == 0
-    names = sorted(p.name for p in tmp_path.iterdir())
+    golden = tmp_path / "golden"
+    assert cli.main(["--reports-only", "--quiet", "--golden", str(golden),
+                     "--build-dir", str(tmp_path / "b")]) == 0
+    names = sorted(p.name for p in golden.iterdir())
     assert names == ["random_int16.csv", "random_road.csv", "saturating.csv",
                      "square_fullscale.csv", "square_in_range.csv", "step.csv"]
-    lines = (tmp_path / "step.csv").read_text().splitlines()
+    lines = (golden / "step.csv").read_text().splitlines()
     assert lines[0] == "defl_raw,acc_raw,force_raw,force_float_N" and len(lines) == 2001
-    assert golden.main(["--vehicle", str(tmp_path / "none.toml"), "--out", str(tmp_path)]) == 2
+    assert cli.main(["--reports-only", "--vehicle", str(tmp_path / "none.toml"),
+                     "--golden", str(tmp_path / "g2"), "--build-dir", str(tmp_path / "b")]) == 2
+    assert not (tmp_path / "g2").exists()
 
 
 def test_bad_option_is_a_usage_error():

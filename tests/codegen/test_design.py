@@ -13,14 +13,14 @@ import pytest
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from codegen.analysis import Assessment, Scenarios, assess
-from codegen.design import PAPER_GAIN, ObserverController
-from codegen.hinf import SynthesisError, central_controller
-from codegen.lqg import lqg_bound
-from codegen.model import bump_profile
-from codegen.observer import ObserverController as CanonicalObserverController
-from codegen.weight_search import SearchSettings, search
-from codegen.weights import weighted_plant
+from codegen.analysis.closed_loop import Assessment, Scenarios, assess
+from codegen.model.observer import ObserverController as CanonicalObserverController
+from codegen.model.quarter_car import bump_profile
+from codegen.synthesis.design import PAPER_GAIN, ObserverController
+from codegen.synthesis.hinf import SynthesisError, central_controller
+from codegen.synthesis.lqg import lqg_bound
+from codegen.synthesis.weight_search import SearchSettings, search
+from codegen.synthesis.weights import weighted_plant
 
 
 @pytest.fixture(autouse=True)
@@ -191,7 +191,7 @@ def test_search_without_a_feasible_start_names_the_least_violated_limit():
 
 def test_c2_weight_is_iso_2631_wk():
     """|W(f)| against ISO 2631-1:1997 Table 3 (W_k) where its band limits do not matter."""
-    from codegen.c2 import comfort_weight
+    from codegen.synthesis.comfort_weight import comfort_weight
 
     table = {2.0: 0.531, 4.0: 0.967, 5.0: 1.039, 6.3: 1.054, 8.0: 1.036, 10.0: 0.988,
              12.5: 0.902, 20.0: 0.636}

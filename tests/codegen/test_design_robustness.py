@@ -2,7 +2,8 @@
 
 The searches pick C1, C2 and LQG on the continuous closed loop; a candidate is accepted only if
 the back end's own discretisation gives a sampled loop with max|λ| ≤ SAMPLED_RADIUS_MAX and an
-actuator vector margin ≥ VECTOR_MARGIN_MIN (codegen.discretize.sampled_loop_check). Before that
+actuator vector margin ≥ VECTOR_MARGIN_MIN (codegen.analysis.discretize.sampled_loop_check). Before
+that
 requirement, the paper car with ms = 420 kg, ks = 21000 N/m gave a C2 whose sampled loop had
 max|λ| = 1.72 (exit 3), and the LQG bound had almost no vector margin (a few per cent more
 actuator gain made the sampled loop unstable). Each full design takes ~6 s: three vehicles
@@ -21,13 +22,13 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from codegen import cli
-from codegen import discretize as dz
-from codegen.analysis import Scenarios, assess
-from codegen.hinf import central_controller
+from codegen.analysis import discretize as dz
+from codegen.analysis.closed_loop import Scenarios, assess
+from codegen.inputs.vehicle import DEFAULT_VEHICLE
 from codegen.pipeline import run
-from codegen.vehicle import DEFAULT_VEHICLE
-from codegen.weight_search import SearchSettings, search
-from codegen.weights import weighted_plant
+from codegen.synthesis.hinf import central_controller
+from codegen.synthesis.weight_search import SearchSettings, search
+from codegen.synthesis.weights import weighted_plant
 
 CONTROLLERS = ("c1", "c2", "lqg")
 

@@ -10,7 +10,7 @@ import scipy.integrate
 import scipy.linalg
 import scipy.signal
 
-from codegen import discretize as dz
+from codegen.analysis import discretize as dz
 
 A = np.array([[0.0, 1.0], [-40.0, -3.0]])
 B = np.array([[0.0, 1.0], [1.0, -2.0]])
@@ -162,8 +162,8 @@ def test_vector_margin_predicts_the_gain_that_destabilises(paper_result, paper_d
     The Lagrange-dual LQG bound has its minimum at DC (which is why the design refuses it)."""
     import math
 
-    from codegen.hinf import central_controller
-    from codegen.weights import weighted_plant
+    from codegen.synthesis.hinf import central_controller
+    from codegen.synthesis.weights import weighted_plant
 
     dp = paper_result.plant
     weights = paper_design.searches["lqg"]["bound"]["weights"]

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from codegen import emit
-from codegen.protocol import DEFAULT_DBC, ProtocolError, load_protocol
-from codegen.vehicle import DEFAULT_VEHICLE, load_vehicle, parse_vehicle
+from codegen.inputs.protocol import DEFAULT_DBC, ProtocolError, load_protocol
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, load_vehicle, parse_vehicle
+from codegen.output import emit
 
 REPO = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Werror"]

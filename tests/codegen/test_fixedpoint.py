@@ -8,7 +8,7 @@ from fractions import Fraction
 
 import pytest
 
-from codegen.fixedpoint import (
+from codegen.implement.fixedpoint import (
     INT32_MAX,
     INT32_MIN,
     Bounds,

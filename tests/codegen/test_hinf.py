@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from codegen.hinf import (
+from codegen.inputs.vehicle import load_vehicle
+from codegen.model.quarter_car import quarter_car
+from codegen.synthesis.hinf import (
     GeneralisedPlant,
     Infeasible,
     SynthesisError,
@@ -21,9 +23,7 @@ from codegen.hinf import (
     riccati_pair,
     slicot_gamma_opt,
 )
-from codegen.model import quarter_car
-from codegen.vehicle import load_vehicle
-from codegen.weights import weighted_plant
+from codegen.synthesis.weights import weighted_plant
 
 DATA = Path(__file__).parent / "data"
 WEIGHTS = {"stroke": 1.0, "tire_load": 1.0, "force": 1.0}

@@ -11,18 +11,18 @@ import pytest
 import scipy.integrate
 import scipy.signal
 
-from codegen.analysis import (
+from codegen.analysis.closed_loop import (
     bump_peaks,
     closed_loop,
     passive_controller,
     random_road_rms,
     simulate,
 )
-from codegen.hinf import central_controller
-from codegen.iso8608 import road_coefficients
-from codegen.model import bump_profile, quarter_car, road_noise_for_profile
-from codegen.vehicle import load_vehicle
-from codegen.weights import weighted_plant
+from codegen.inputs.iso8608 import road_coefficients
+from codegen.inputs.vehicle import load_vehicle
+from codegen.model.quarter_car import bump_profile, quarter_car, road_noise_for_profile
+from codegen.synthesis.hinf import central_controller
+from codegen.synthesis.weights import weighted_plant
 
 
 @pytest.fixture(scope="module")

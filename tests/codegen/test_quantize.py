@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from codegen import discretize as dz
-from codegen import realization
-from codegen.fixedpoint import INT32_MAX, INT64_MAX
-from codegen.quantize import (
+from codegen.analysis import discretize as dz
+from codegen.implement import realization
+from codegen.implement.fixedpoint import INT32_MAX, INT64_MAX
+from codegen.implement.quantize import (
     QuantizationError,
     l1_rows,
     quantize,

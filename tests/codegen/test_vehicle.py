@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from codegen.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle, parse_vehicle
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle, parse_vehicle
 
 PAPER = DEFAULT_VEHICLE.read_text(encoding="utf-8")
 NAME = Path("test.toml")

@@ -1,7 +1,8 @@
 """Print the proven |fixed − float| force bound (N) from codegen's summary.json.
 
 ``python tests/firmware/float_bound.py build/codegen/summary.json`` prints
-``error_bound_N.total``: the rounding plus coefficient error that :mod:`codegen.quantize` proves
+``error_bound_N.total``: the rounding plus coefficient error that :mod:`codegen.implement.quantize`
+proves
 for the firmware tables, which the C golden-vector test then holds the C to. Exit 1 with a message
 naming the file and key when it is missing or not a positive finite number.
 """

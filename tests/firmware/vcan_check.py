@@ -1,10 +1,11 @@
 """The Linux ECU over a real SocketCAN bus, driven with can-utils (run inside a VM with vcan0).
 
-``make test-firmware-vcan`` runs it through ``python -m hil.vm`` (the host's vcan if it has one,
+``make test-firmware-vcan`` runs it through ``python -m hil.can.interface`` (the host's vcan if it
+has one,
 else a virtme-ng VM with vcan0). It
 starts build/firmware/suspension-ecu, feeds it frames with ``cansend``, records the bus with
 ``candump`` and checks what the ECU sent; frames are built with cantools and the bench's E2E
-(hil.e2e), so this also checks that both sides agree on the protocol. Prints ``N passed,
+(hil.can.e2e), so this also checks that both sides agree on the protocol. Prints ``N passed,
 N failed`` and exits 1 on any failure.
 """
 
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import cantools
 
-from hil.e2e import E2EReceiver, E2EStatus, protect
+from hil.can.e2e import E2EReceiver, E2EStatus, protect
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = cantools.database.load_file(str(ROOT / "firmware" / "protocol" / "suspension.dbc"))

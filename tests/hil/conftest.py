@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from codegen.vehicle import load_vehicle
+from codegen.inputs.vehicle import load_vehicle
 
 
 @pytest.fixture(scope="session")
@@ -34,8 +34,8 @@ def skyhook(dt: float, c_sky: float, k_defl: float, f_leak: float = 0.3) -> dict
 
 
 def fixture_design(vehicle) -> dict:
-    from codegen.discretize import DiscreteController
-    from codegen.quantize import quantize
+    from codegen.analysis.discretize import DiscreteController
+    from codegen.implement.quantize import quantize
 
     dt = vehicle.dt
     controllers = {
@@ -61,7 +61,7 @@ def design_path(tmp_path_factory, vehicle):
 
 @pytest.fixture(scope="session")
 def design(vehicle, design_path):
-    from hil.controllers import load_design
+    from hil.sim.controllers import load_design
 
     return load_design(vehicle, design_path)
 
@@ -84,7 +84,7 @@ def can_iface() -> str:
     """The interface the bus tests use: $HIL_BUS_IFACE or vcan0, which must exist and be up."""
     import os
 
-    from hil.bus import can_interfaces
+    from hil.can.interface import can_interfaces
 
     name = os.environ.get("HIL_BUS_IFACE", "vcan0")
     if not can_interfaces().get(name):
@@ -98,7 +98,7 @@ def ecu_binary():
     import os
     from pathlib import Path
 
-    from hil.ecu_process import DEFAULT_BINARY
+    from hil.can.ecu_process import DEFAULT_BINARY
 
     path = Path(os.environ.get("HIL_ECU_BINARY", DEFAULT_BINARY))
     if not (path.is_file() and os.access(path, os.X_OK)):

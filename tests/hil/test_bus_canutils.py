@@ -10,9 +10,9 @@ import time
 import pytest
 from cantools.logreader import Parser
 
-from hil.bus import load_protocol
-from hil.e2e import E2EReceiver, E2EStatus, protect
-from hil.ecu_process import EcuProcess, can_receivers
+from hil.can.e2e import E2EReceiver, E2EStatus, protect
+from hil.can.ecu_process import EcuProcess, can_receivers
+from hil.can.link import load_protocol
 
 FRAMES = 12
 

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from cantools.logreader import Parser
 
-from hil import scenarios
-from hil.bus import DBC_PATH, firmware_link, load_protocol
-from hil.controllers import DEFAULT_DESIGN, DesignError, load_design
-from hil.e2e import frame_crc
-from hil.run import run_scenario
+from hil.can.e2e import frame_crc
+from hil.can.link import DBC_PATH, firmware_link, load_protocol
+from hil.sim import scenarios
+from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
+from hil.sim.run import run_scenario
 
 DURATION_S = 5.0
 REL_ERR_LIMIT = 0.01

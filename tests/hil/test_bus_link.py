@@ -1,4 +1,4 @@
-"""hil.bus.FirmwareLink's logic on python-can's in-process virtual bus against a scripted peer.
+"""hil.can.link.FirmwareLink's logic on python-can's in-process virtual bus against a scripted peer.
 
 The peer is a test double that answers each SensorFrame as a script says (on time, late, not at
 all, with a bad CRC, ...), so the link's pairing, frame accounting, E2E checks, EcuStatus decoding,
@@ -17,8 +17,8 @@ import can
 import pytest
 from cantools.logreader import Parser
 
-from hil.bus import FirmwareLink, load_protocol
-from hil.e2e import E2ESender, frame_crc
+from hil.can.e2e import E2ESender, frame_crc
+from hil.can.link import FirmwareLink, load_protocol
 
 SENSOR, FORCE, STATUS = 0x100, 0x200, 0x300
 

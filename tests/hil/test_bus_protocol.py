@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from hil.bus import firmware_link
+from hil.can.link import firmware_link
 
 DEFL_M, ACC_M_S2 = 0.02, 3.0  # a steady reading the controller answers with a clear force
 RAMP_PERIODS = 20             # ECU_FAILSAFE_RAMP_US / T

@@ -9,9 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from hil import bus, ecu_process, vm
-from hil.bus import BusError, ProtocolError, load_protocol, resolve_bus
-from hil.ecu_process import EcuProcess, EcuProcessError
+from hil import vm
+from hil.can import ecu_process, interface, link
+from hil.can.ecu_process import EcuProcess, EcuProcessError
+from hil.can.interface import BusError, resolve_bus
+from hil.can.link import ProtocolError, load_protocol
 
 
 def fake_net(tmp_path: Path, devices: dict[str, tuple[int, int]]) -> Path:
@@ -25,18 +27,19 @@ def fake_net(tmp_path: Path, devices: dict[str, tuple[int, int]]) -> Path:
 
 
 def test_can_interfaces_reads_type_and_up_flag(tmp_path, monkeypatch):
-    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {
+    monkeypatch.setattr(interface, "SYS_NET", fake_net(tmp_path, {
         "eth0": (1, 0x1003), "vcan0": (280, 0xc1), "vcan1": (280, 0x80), "can0": (280, 0x1)}))
-    assert bus.can_interfaces() == {"can0": True, "vcan0": True, "vcan1": False}
+    assert interface.can_interfaces() == {"can0": True, "vcan0": True, "vcan1": False}
 
 
 def test_auto_prefers_an_up_vcan(tmp_path, monkeypatch):
-    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {"can0": (280, 1), "vcan3": (280, 1)}))
+    monkeypatch.setattr(interface, "SYS_NET",
+                        fake_net(tmp_path, {"can0": (280, 1), "vcan3": (280, 1)}))
     assert resolve_bus("auto") == "vcan3"
 
 
 def test_named_interface_missing_or_down(tmp_path, monkeypatch):
-    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {"vcan1": (280, 0)}))
+    monkeypatch.setattr(interface, "SYS_NET", fake_net(tmp_path, {"vcan1": (280, 0)}))
     with pytest.raises(BusError, match=r"--bus vcan0: no CAN interface named 'vcan0'.*ip link add"):
         resolve_bus("vcan0")
     with pytest.raises(BusError, match="vcan1 is down"):
@@ -46,11 +49,11 @@ def test_named_interface_missing_or_down(tmp_path, monkeypatch):
 
 
 def test_auto_falls_back_to_vm_then_says_what_to_install(tmp_path, monkeypatch):
-    monkeypatch.setattr(bus, "SYS_NET", fake_net(tmp_path, {}))
-    monkeypatch.setattr(bus, "create_vcan", lambda name: "no vcan module")
-    monkeypatch.setattr(bus, "vm_problem", lambda: None)
+    monkeypatch.setattr(interface, "SYS_NET", fake_net(tmp_path, {}))
+    monkeypatch.setattr(interface, "create_vcan", lambda name: "no vcan module")
+    monkeypatch.setattr(interface, "vm_problem", lambda: None)
     assert resolve_bus("auto") == "vm"
-    monkeypatch.setattr(bus, "vm_problem", lambda: "qemu-system-x86_64 not found")
+    monkeypatch.setattr(interface, "vm_problem", lambda: "qemu-system-x86_64 not found")
     with pytest.raises(BusError, match=r"no vcan module.*qemu-system-x86_64 not found.*apt-get"):
         resolve_bus("auto")
     with pytest.raises(BusError, match="--bus vm: no VM"):
@@ -58,7 +61,7 @@ def test_auto_falls_back_to_vm_then_says_what_to_install(tmp_path, monkeypatch):
 
 
 def test_protocol_check_names_the_missing_frame_and_signal(tmp_path):
-    dbc = (bus.DBC_PATH).read_text()
+    dbc = (link.DBC_PATH).read_text()
     broken = tmp_path / "no_status.dbc"
     broken.write_text(dbc.replace("768", "769"))
     with pytest.raises(ProtocolError, match="EcuStatus must be id 0x300"):
@@ -140,7 +143,7 @@ def test_run_in_vm_refuses_when_no_vm_is_possible(monkeypatch):
         vm.run_in_vm(["true"])
 
 
-# ---- hil.ecu_process ---------------------------------------------------------------------------
+# ---- hil.can.ecu_process -------------------------------------------------------------------------
 
 
 def stand_in(tmp_path: Path, body: str) -> Path:

@@ -119,10 +119,11 @@ def test_demo_rejects_unknown_controllers(capsys):
 
 def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
     """When the bus resolves to "vm" the whole command goes to hil.vm.reexec_in_vm, plots off."""
-    from hil import bus, vm
+    from hil import vm
+    from hil.can import interface
 
     calls = []
-    monkeypatch.setattr(bus, "resolve_bus", lambda choice: "vm")
+    monkeypatch.setattr(interface, "resolve_bus", lambda choice: "vm")
     monkeypatch.setattr(vm, "reexec_in_vm", lambda argv: calls.append(argv) or 7)
     argv = ["demo", "--design", str(design_path), "--duration", "0.5", "--bus", "auto"]
     code, _, _ = run_cli(argv, capsys)
@@ -135,7 +136,9 @@ def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypat
     the host then draws the plots from its trace files."""
     from contextlib import contextmanager
 
-    from hil import bus, vm
+    from hil import vm
+    from hil.can import interface
+    from hil.can import link as can_link
 
     @contextmanager
     def fake_firmware(iface, **kwargs):
@@ -151,8 +154,9 @@ def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypat
         guest_argvs.append(guest)
         return cli.main(guest)
 
-    monkeypatch.setattr(bus, "resolve_bus", lambda choice: "vm" if choice == "auto" else choice)
-    monkeypatch.setattr(bus, "firmware_link", fake_firmware)
+    monkeypatch.setattr(interface, "resolve_bus",
+                        lambda choice: "vm" if choice == "auto" else choice)
+    monkeypatch.setattr(can_link, "firmware_link", fake_firmware)
     monkeypatch.setattr(vm, "reexec_in_vm", fake_vm)
     out = tmp_path / "fw"
     code, stdout, _ = run_cli(["run", "--scenario", "bump", "--design", str(design_path),

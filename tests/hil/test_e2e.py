@@ -1,4 +1,4 @@
-"""hil.e2e: CRC-8 SAE J1850 and the Profile 1 receiver, against published vectors and the C core."""
+"""hil.can.e2e: CRC-8 SAE J1850 and the Profile 1 receiver, against published vectors and C."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.e2e import (
+from hil.can.e2e import (
     COUNTER_MODULUS,
     E2EReceiver,
     E2ESender,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hil import metrics
+from hil.sim import metrics
 
 
 def test_rms_and_peak_of_a_sine():

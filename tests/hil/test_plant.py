@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from hil.plant import QuarterCar, discretise
+from hil.sim.plant import QuarterCar, discretise
 
 
 def rhs(vehicle, fa: float, zr_dot: float):

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from codegen.iso8608 import road_coefficients, roughness
-from hil import scenarios
-from hil.road import (
+from codegen.inputs.iso8608 import road_coefficients, roughness
+from hil.sim import scenarios
+from hil.sim.road import (
     ArcBump,
     CosineBump,
     Motion,

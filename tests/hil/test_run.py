@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from codegen.iso8608 import road_coefficients
-from hil import scenarios
-from hil.controllers import InProcessLink
-from hil.plant import continuous_model
-from hil.run import OUTPUT_FILES, run_scenario, simulate
-from hil.sensors import SensorSet
+from codegen.inputs.iso8608 import road_coefficients
+from hil.sim import scenarios
+from hil.sim.controllers import InProcessLink
+from hil.sim.plant import continuous_model
+from hil.sim.run import OUTPUT_FILES, run_scenario, simulate
+from hil.sim.sensors import SensorSet
 
 METRICS_KEYS = {"scenario", "controller", "duration_s", "dt_s", "rms", "peak", "constraints",
                 "frames", "reference"}
@@ -178,7 +178,7 @@ def test_bad_duration_is_named(vehicle, design, tmp_path):
 def test_codegen_fixed_tables_track_their_float_design(vehicle, tmp_path):
     """The real design (build/codegen/design.json, made by `make design-json` before test-hil):
     its fixed-point tables against its float C1 on the two acceptance scenarios."""
-    from hil.controllers import DEFAULT_DESIGN, DesignError, load_design
+    from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
 
     try:
         real = load_design(vehicle, DEFAULT_DESIGN)
@@ -194,7 +194,7 @@ def test_codegen_fixed_tables_track_their_float_design(vehicle, tmp_path):
 def test_progress_bar_reaches_the_end(vehicle, design):
     import io
 
-    from hil.run import progress_bar
+    from hil.sim.run import progress_bar
 
     stream = io.StringIO()
     calls = []
@@ -207,7 +207,7 @@ def test_progress_bar_reaches_the_end(vehicle, design):
 
 
 def test_fixed_tables_for_another_scaling_are_refused(vehicle, design):
-    from hil.controllers import DesignError, FixedLink
+    from hil.sim.controllers import DesignError, FixedLink
 
     link = FixedLink({**design.fixed, "input_scale": [2e-5, 0.002]})
     link.step(4e-5, 0.004)  # two counts of 2e-5: accepted

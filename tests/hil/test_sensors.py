@@ -8,8 +8,8 @@ import cantools
 import numpy as np
 import pytest
 
-from codegen.vehicle import parse_vehicle
-from hil.sensors import DBC_PATH, SensorError, SensorModel, SensorSet
+from codegen.inputs.vehicle import parse_vehicle
+from hil.sim.sensors import DBC_PATH, SensorError, SensorModel, SensorSet
 
 
 def test_scaling_comes_from_the_dbc(vehicle):

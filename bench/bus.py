@@ -1,0 +1,105 @@
+"""Speed of the bench's bus link to the firmware, for ``make bench-hil``.
+
+``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU twice:
+
+- lock-step: ``--steps`` sensor frames as fast as each answer comes back (steps per second);
+- real time: ``--rt-steps`` frames paced at the vehicle's sample period, with the link's
+  sensor-to-force latency (send instant to the kernel receive timestamp of the answer), its
+  jitter, the send-instant delay and the late-frame count
+  (:meth:`hil.can.link.FirmwareLink.timing`).
+
+The sensor values are a fixed sweep inside the DBC ranges, so runs compare. Where it ran (host or
+VM, TCG or KVM, kernel) is recorded with the figures: they mean nothing without it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, load_vehicle
+from hil.can.ecu_process import DEFAULT_BINARY
+from hil.can.link import firmware_link
+
+
+def sensor_sweep(k: int) -> tuple[float, float]:
+    """Deterministic readings for step ``k``: 2 Hz / 7 Hz sines at half the DBC full scale,
+    rounded to the DBC resolution (1e-5 m, 0.002 m/s²)."""
+    defl = round(0.05 * math.sin(2 * math.pi * 2.0 * k * 1e-3) / 1e-5) * 1e-5
+    acc = round(20.0 * math.sin(2 * math.pi * 7.0 * k * 1e-3) / 0.002) * 0.002
+    return defl, acc
+
+
+def where() -> str:
+    """Where the figures were measured."""
+    if os.environ.get("HIL_IN_VM") == "1":
+        accel = "KVM" if os.environ.get("HIL_VM_KVM") == "1" else "TCG (no KVM)"
+        return f"virtme-ng VM, QEMU {accel}, kernel {platform.release()}"
+    return f"host, kernel {platform.release()}"
+
+
+def run(iface: str, steps: int, realtime: bool, period_s: float, log_dir: Path,
+        binary: Path) -> dict:
+    """One ECU session of ``steps`` steps; returns frame accounting, rate and timing."""
+    with firmware_link(iface, log_path=log_dir / ("realtime.log" if realtime else "lockstep.log"),
+                       realtime=realtime, period_s=period_s, binary=binary) as link:
+        started = time.perf_counter()
+        for k in range(steps):
+            link.step(*sensor_sweep(k))
+        elapsed = time.perf_counter() - started
+        frames, timing = link.frames(), link.timing()
+    if frames["lost"] or frames["e2e_errors"]:
+        raise RuntimeError(f"bus bench: frames lost or failing E2E: {frames}")
+    return {"steps": steps, "seconds": elapsed, "steps_per_s": steps / elapsed,
+            "frames": frames, "timing": timing}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.bus", description=__doc__.split("\n")[0])
+    p.add_argument("--iface", default=os.environ.get("HIL_BUS_IFACE", "vcan0"))
+    p.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    p.add_argument("--steps", type=int, default=5000, help="lock-step steps (default 5000)")
+    p.add_argument("--rt-steps", type=int, default=3000, help="real-time steps (default 3000)")
+    p.add_argument("--rt-period-ms", type=float, metavar="MS",
+                   help="real-time period (default: the vehicle's sample period)")
+    p.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE)
+    p.add_argument("--binary", type=Path, default=DEFAULT_BINARY)
+    args = p.parse_args(argv)
+    for option, value in (("--steps", args.steps), ("--rt-steps", args.rt_steps)):
+        if value < 100:
+            p.error(f"{option}: must be >= 100, got {value}")
+    period_s = load_vehicle(args.vehicle).dt
+    rt_period_s = period_s if args.rt_period_ms is None else args.rt_period_ms / 1000
+    if not (math.isfinite(rt_period_s) and rt_period_s > 0):
+        p.error(f"--rt-period-ms: must be > 0, got {args.rt_period_ms}")
+    log_dir = args.out.parent / "hil-bus-logs"
+    try:
+        result = {
+            "part": "hil", "where": where(), "iface": args.iface, "period_s": period_s,
+            "lockstep": run(args.iface, args.steps, False, period_s, log_dir, args.binary),
+            "realtime": run(args.iface, args.rt_steps, True, rt_period_s, log_dir, args.binary),
+        }
+    except (RuntimeError, OSError) as exc:
+        print(f"python -m bench.bus: {exc}", file=sys.stderr)
+        return 1
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2) + "\n")
+    os.replace(tmp, args.out)
+    lock, rt = result["lockstep"], result["realtime"]["timing"]
+    print(f"bus bench ({result['where']}): lock-step {lock['steps_per_s']:.0f} steps/s; real time "
+          f"latency mean {1e6 * rt['latency_mean_s']:.0f} us, p99 {1e6 * rt['latency_p99_s']:.0f}"
+          f" us, jitter (std) {1e6 * rt['latency_jitter_std_s']:.0f} us, late "
+          f"{rt['late_frames']}/{rt['steps']} at T = {1e3 * rt['period_s']:g} ms, bench overruns "
+          f"{rt['bench_overruns']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,221 @@
+"""Linear closed-loop analysis: exact random-road RMS (Lyapunov) and bump peaks (simulation).
+
+Closed loop of the continuous plant (``codegen.model.quarter_car.Plant``) and an
+``ObserverController`` fed
+with ``y' = y − Dyu u = Cy x + Dyw w``::
+
+    u  = C xc + Dy y'
+    ẋ  = A x + Bw w + Bu u,   ẋc = Ac xc + By y' + Bu_c u,   z = Cz x + Dzu u
+
+Random road: with ``w`` unit-intensity white noise, the stationary covariance ``P`` of
+``[x; xc]`` solves ``Acl P + P Aclᵀ + Bcl Bclᵀ = 0`` and ``RMS(z_i) = √(Ccl P Cclᵀ)_ii``; this
+needs ``Dcl = 0`` (a white-noise feed-through would have infinite RMS). Bump (Eq. 30): the plant's
+road state is made to follow the profile (``codegen.model.quarter_car.road_noise_for_profile``) and
+the closed
+loop is integrated exactly for a piecewise-linear input (first-order hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from codegen.inputs.vehicle import Vehicle
+from codegen.model.observer import ObserverController
+from codegen.model.quarter_car import Plant, bump_profile, road_noise_for_profile
+
+LYAPUNOV_RESIDUAL_TOL = 1e-8
+# Physical quantities reported, in the order of Plant's z; the scale turns a z entry into SI units.
+QUANTITIES = ("body_acc_m_s2", "stroke_m", "tire_load_N", "force_N")
+LIMITED = QUANTITIES[1:]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """``ξ̇ = A ξ + B w``, ``z = C ξ + D w`` with ``ξ = [x; xc]`` (unweighted z of the plant)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def closed_loop(plant: Plant, ctrl: ObserverController) -> ClosedLoop:
+    """Interconnect plant and controller (see the module docstring); nx = 0 is the passive car."""
+    Dy_Cy, Dy_Dyw = ctrl.Dy @ plant.Cy, ctrl.Dy @ plant.Dyw
+    A = np.block([
+        [plant.A + plant.Bu @ Dy_Cy, plant.Bu @ ctrl.C],
+        [ctrl.By @ plant.Cy + ctrl.Bu @ Dy_Cy, ctrl.A + ctrl.Bu @ ctrl.C],
+    ])
+    B = np.vstack([plant.Bw + plant.Bu @ Dy_Dyw, ctrl.By @ plant.Dyw + ctrl.Bu @ Dy_Dyw])
+    C = np.hstack([plant.Cz + plant.Dzu @ Dy_Cy, plant.Dzu @ ctrl.C])
+    D = plant.Dzu @ Dy_Dyw
+    return ClosedLoop(A, B, C, D)
+
+
+def output_scales(vehicle: Vehicle) -> np.ndarray:
+    """Factors turning Plant's z = [z̈s, stroke/Smax, load/static, fa/Fmax] into SI units."""
+    return np.array([1.0, vehicle.s_max, vehicle.static_load, vehicle.f_max])
+
+
+def spectral_abscissa(matrix: np.ndarray) -> float:
+    """max Re λ (−inf for an empty matrix)."""
+    return float(np.max(np.linalg.eigvals(matrix).real)) if matrix.size else -np.inf
+
+
+def lyapunov_rms(A: np.ndarray, B: np.ndarray, C: np.ndarray, label: str) -> np.ndarray:
+    """RMS of ``z = C ξ`` for ``ξ̇ = A ξ + B w``, w unit-intensity white noise.
+
+    ``A P + P Aᵀ + B Bᵀ = 0``, ``RMS(z_i) = √(C P Cᵀ)_ii``; the residual is checked.
+    """
+    if spectral_abscissa(A) >= 0:
+        raise ValueError(f"{label}: closed loop is unstable")
+    # Solved in diagonally balanced coordinates ξ = T ξ̃: the loops mix 0.1 rad/s and 700 rad/s
+    # modes and metres with newtons, which costs the unbalanced solve about four digits.
+    _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    Ab = A * (1.0 / scale)[:, None] * scale[None, :]
+    Bb, Cb = B / scale[:, None], C * scale[None, :]
+    Q = Bb @ Bb.T
+    P = scipy.linalg.solve_continuous_lyapunov(Ab, -Q)
+    # backward-error normalisation ‖AP + PAᵀ + Q‖ / (2‖A‖‖P‖ + ‖Q‖), as for Bartels–Stewart
+    residual = np.linalg.norm(Ab @ P + P @ Ab.T + Q) / (
+        2 * np.linalg.norm(Ab) * np.linalg.norm(P) + np.linalg.norm(Q))
+    if not residual <= LYAPUNOV_RESIDUAL_TOL:
+        raise ValueError(f"{label}: Lyapunov residual {residual:.1e} too large")
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Cb, P, Cb), 0.0))
+
+
+def _white_noise_loop(plant: Plant, ctrl: ObserverController) -> ClosedLoop:
+    loop = closed_loop(plant, ctrl)
+    if np.any(loop.D != 0):
+        raise ValueError(f"{ctrl.name}: sensor noise feeds z directly (Dy != 0): RMS is infinite")
+    return loop
+
+
+def random_road_rms(plant: Plant, ctrl: ObserverController, vehicle: Vehicle) -> dict[str, float]:
+    """Stationary RMS of body acceleration, stroke, dynamic tyre load and force (SI).
+
+    Raises ``ValueError`` if the closed loop is unstable or white noise feeds an output directly.
+    """
+    loop = _white_noise_loop(plant, ctrl)
+    rms = lyapunov_rms(loop.A, loop.B, loop.C, ctrl.name) * output_scales(vehicle)
+    return dict(zip(QUANTITIES, map(float, rms), strict=True))
+
+
+def comfort_rms(plant: Plant, ctrl: ObserverController, weight) -> float:
+    """Frequency-weighted RMS body acceleration (m/s²), e.g. ISO 2631 Wk, on the plant's road.
+
+    The weight ``(A_f, B_f, C_f, D_f)`` (``codegen.synthesis.weights.StateSpaceFilter``) is
+    appended to the
+    closed loop, driven by its body-acceleration output (which has no white-noise feed-through).
+    """
+    loop = _white_noise_loop(plant, ctrl)
+    n, nf = loop.A.shape[0], weight.nx
+    acc = loop.C[:1]
+    A = np.block([[loop.A, np.zeros((n, nf))], [weight.B @ acc, weight.A]])
+    B = np.vstack([loop.B, np.zeros((nf, loop.B.shape[1]))])
+    C = np.hstack([weight.D @ acc, weight.C])
+    return float(lyapunov_rms(A, B, C, ctrl.name)[0])
+
+
+def simulate(loop: ClosedLoop, w: np.ndarray, dt: float) -> np.ndarray:
+    """Outputs z_k of ``ξ̇ = A ξ + B w`` from ξ(0) = 0 with w linear between samples (exact FOH).
+
+    ``w`` is (N, nw) at t_k = k dt; returns (N, nz).
+    """
+    n, m = loop.B.shape
+    # exp([[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt) holds the FOH input matrices (Franklin & Powell).
+    big = np.zeros((n + 2 * m, n + 2 * m))
+    big[:n, :n], big[:n, n:n + m], big[n:n + m, n + m:] = loop.A, loop.B, np.eye(m) / dt
+    phi = scipy.linalg.expm(big * dt)
+    ad, g1, g2 = phi[:n, :n], phi[:n, n:n + m], phi[:n, n + m:]
+    # ξ_{k+1} = ad ξ_k + b0 w_k + b1 w_{k+1}; the input terms are formed for all k at once
+    drive = w[:-1] @ (g1 - g2).T + w[1:] @ g2.T
+    states = np.zeros((len(w), n))
+    for k in range(len(w) - 1):
+        states[k + 1] = ad @ states[k] + drive[k]
+    return states @ loop.C.T + w @ loop.D.T
+
+
+def bump_peaks(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, height: float,
+               length: float, speed: float, duration: float, dt: float) -> dict[str, float]:
+    """Peak |body acc|, |stroke|, |dynamic tyre load|, |force| (SI) over the Eq. 30 bump.
+
+    The road crosses the bump in ``length / speed`` s; ``duration`` must cover the settling after.
+    """
+    if not duration > length / speed:
+        raise ValueError(f"bump_peaks: duration {duration!r} s is shorter than the bump "
+                         f"({length / speed:.3f} s)")
+    t = np.arange(0.0, duration, dt)
+    zr, zr_dot = bump_profile(t, height, length, speed)
+    w = np.zeros((len(t), plant.Bw.shape[1]))
+    w[:, 0] = road_noise_for_profile(plant, zr, zr_dot)
+    z = simulate(closed_loop(plant, ctrl), w, dt) * output_scales(vehicle)
+    return dict(zip(QUANTITIES, map(float, np.max(np.abs(z), axis=0)), strict=True))
+
+
+def passive_controller() -> ObserverController:
+    """The passive suspension as a controller with no states and u = 0."""
+    return ObserverController(name="passive", A=np.zeros((0, 0)), By=np.zeros((0, 2)),
+                              Bu=np.zeros((0, 1)), C=np.zeros((1, 0)), Dy=np.zeros((1, 2)),
+                              description="passive suspension (no actuator force)")
+
+
+@dataclass(frozen=True)
+class Scenarios:
+    """The design scenarios every controller must pass (``[design]`` of the vehicle file).
+
+    Random road: ``rms_multiple · RMS ≤ limit`` for stroke, tyre load and force. Bump (Eq. 30):
+    ``peak ≤ limit`` for the same three.
+    """
+
+    rms_multiple: float
+    bump_height: float
+    bump_length: float
+    bump_speed: float
+    bump_duration: float
+    bump_step: float
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """RMS (random road), peaks (bump, None if not simulated) and limit ratios (≤ 1 passes)."""
+
+    rms: dict[str, float]
+    bump: dict[str, float] | None
+    ratios: dict[str, float]
+
+    @property
+    def worst(self) -> tuple[str, float]:
+        """The constraint closest to (or furthest over) its limit, and its ratio."""
+        name = max(self.ratios, key=self.ratios.__getitem__)
+        return name, self.ratios[name]
+
+    def to_json(self) -> dict:
+        """Plain dict for summary.json."""
+        return {"rms": self.rms, "bump_peak": self.bump, "limit_ratios": self.ratios}
+
+
+def limits(vehicle: Vehicle) -> dict[str, float]:
+    """Stroke, dynamic-tyre-load and force limits (SI), keyed like :data:`LIMITED`."""
+    return {"stroke_m": vehicle.s_max, "tire_load_N": vehicle.static_load,
+            "force_N": vehicle.f_max}
+
+
+def assess(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, scenarios: Scenarios,
+           with_bump: bool = True) -> Assessment:
+    """Random-road RMS and (optionally) bump peaks of a controller, with limit ratios.
+
+    Ratios: ``rms:<q> = rms_multiple · RMS(q) / limit(q)`` and ``bump:<q> = peak(q) / limit(q)``.
+    """
+    rms = random_road_rms(plant, ctrl, vehicle)
+    limit = limits(vehicle)
+    ratios = {f"rms:{q}": scenarios.rms_multiple * rms[q] / limit[q] for q in LIMITED}
+    bump = None
+    if with_bump:
+        bump = bump_peaks(plant, ctrl, vehicle, scenarios.bump_height, scenarios.bump_length,
+                          scenarios.bump_speed, scenarios.bump_duration, scenarios.bump_step)
+        ratios |= {f"bump:{q}": bump[q] / limit[q] for q in LIMITED}
+    return Assessment(rms, bump, ratios)

@@ -1,0 +1,307 @@
+"""Vehicle file: load, validate and expose the parameters every part of the tool chain uses.
+
+The vehicle file is TOML (see ``codegen/vehicles/paper.toml``). Every value is checked before any
+model is built or any equation solved; a failure raises :class:`VehicleFileError` whose message
+names the file, the field and the rule, e.g.
+``paper.toml: [vehicle] sprung_mass_kg: must be > 0, got -3.0``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from codegen.inputs.iso8608 import ROAD_CLASSES
+
+DEFAULT_VEHICLE = Path(__file__).resolve().parents[1] / "vehicles" / "paper.toml"
+
+
+class VehicleFileError(ValueError):
+    """A vehicle file that cannot be read or breaks a rule; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One numeric entry of the schema: ``section.key`` must satisfy ``low < value`` (or ``<=``)."""
+
+    section: str
+    key: str
+    low: float = 0.0
+    high: float = math.inf
+    low_inclusive: bool = False
+    default: float | None = None  # None: required
+
+
+# The numeric part of the schema. Bounds are physical plausibility, not taste: a bound that a real
+# passenger or commercial vehicle could exceed is too tight.
+NUMERIC_FIELDS: tuple[Field, ...] = (
+    Field("vehicle", "sprung_mass_kg", 0.0, 1e5),
+    Field("vehicle", "unsprung_mass_kg", 0.0, 1e4),
+    Field("vehicle", "suspension_stiffness_N_per_m", 0.0, 1e8),
+    Field("vehicle", "suspension_damping_Ns_per_m", 0.0, 1e7, low_inclusive=True),
+    Field("vehicle", "tire_stiffness_N_per_m", 0.0, 1e9),
+    Field("limits", "max_force_N", 0.0, 1e6),
+    Field("limits", "max_stroke_m", 0.0, 2.0),
+    Field("limits", "gravity_m_per_s2", 9.7, 9.9, default=9.81),
+    Field("road", "n0_per_m", 0.0, 100.0, default=0.1),
+    Field("road", "nc_per_m", 0.0, 100.0, default=0.01),
+    Field("road", "design_speed_m_per_s", 0.0, 100.0),
+    Field("firmware", "sample_rate_hz", 10.0, 1e5),
+    Field("sensors.suspension_deflection", "full_scale_m", 0.0, 10.0),
+    Field("sensors.suspension_deflection", "noise_rms_m", 0.0, 1.0, low_inclusive=True),
+    Field("sensors.body_acceleration", "full_scale_m_per_s2", 0.0, 1e4),
+    Field("sensors.body_acceleration", "noise_rms_m_per_s2", 0.0, 100.0, low_inclusive=True),
+)
+# [design]: settings of codegen.synthesis.design (docs/design.md); all optional, the defaults are
+# the paper's.
+DESIGN_FIELDS: tuple[Field, ...] = (
+    Field("design", "gamma_rel_tol", 0.0, 1e-2, default=1e-4),
+    Field("design", "rms_multiple", 0.0, 10.0, default=3.0),
+    Field("design", "bump_height_m", 0.0, 1.0, default=0.05),
+    Field("design", "bump_length_m", 0.0, 100.0, default=8.0),
+    Field("design", "bump_speed_m_per_s", 0.0, 100.0, default=30.0),
+    Field("design", "bump_duration_s", 0.0, 60.0, default=3.0),
+    Field("design", "bump_step_s", 0.0, 0.01, default=1e-3),
+    Field("design", "weight_min", 0.0, 1.0, default=0.01),
+    Field("design", "weight_max", 1.0, 1e6, default=100.0),
+    Field("design", "search_min_step_decades", 0.0, 1.0, default=0.25),
+    Field("design", "max_evaluations", 64.0, 10000.0, low_inclusive=True, default=200.0),
+)
+DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
+LIST_FIELDS = {("design", "gamma_backoffs")}
+STRING_FIELDS: dict[tuple[str, str], str | None] = {
+    ("road", "design_class"): None,
+    ("sensors.suspension_deflection", "dbc_signal"): "SuspDefl",
+    ("sensors.body_acceleration", "dbc_signal"): "BodyAcc",
+}
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A sensor: the DBC signal it is sent in, its +- full-scale range and its noise RMS (SI)."""
+
+    dbc_signal: str
+    full_scale: float
+    noise_rms: float
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Validated contents of a vehicle file (SI units).
+
+    Attributes follow the paper's symbols: ``ms``, ``mu`` masses, ``ks``, ``cs`` suspension
+    stiffness and damping, ``kt`` tyre stiffness, ``f_max`` actuator limit, ``s_max`` stroke limit.
+    """
+
+    path: Path
+    sha256: str
+    ms: float
+    mu: float
+    ks: float
+    cs: float
+    kt: float
+    f_max: float
+    s_max: float
+    g: float
+    n0: float
+    nc: float
+    design_class: str
+    design_speed: float
+    sample_rate_hz: float
+    deflection_sensor: Sensor
+    acceleration_sensor: Sensor
+    design: dict[str, Any] = field(default_factory=dict)  # validated [design], defaults filled
+
+    @property
+    def dt(self) -> float:
+        """Firmware sample period T = 1 / sample_rate_hz (s)."""
+        return 1.0 / self.sample_rate_hz
+
+    @property
+    def static_load(self) -> float:
+        """Static wheel load (ms + mu) g (N): the bound on the dynamic tyre load."""
+        return (self.ms + self.mu) * self.g
+
+
+def _fail(path: Path, where: str, rule: str, value: object) -> VehicleFileError:
+    return VehicleFileError(f"{path.name}: {where}: {rule}, got {value!r}")
+
+
+def _lookup(doc: dict[str, Any], section: str) -> dict[str, Any] | None:
+    node: Any = doc
+    for part in section.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node if isinstance(node, dict) else None
+
+
+def _number(path: Path, doc: dict[str, Any], spec: Field) -> float:
+    where = f"[{spec.section}] {spec.key}"
+    table = _lookup(doc, spec.section)
+    if table is None or spec.key not in table:
+        if spec.default is not None:
+            return spec.default
+        raise _fail(path, where, "is required", None)
+    value = table[spec.key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(path, where, "must be a number", value)
+    value = float(value)
+    if not math.isfinite(value):
+        raise _fail(path, where, "must be finite", value)
+    low_ok = value >= spec.low if spec.low_inclusive else value > spec.low
+    if not low_ok:
+        op = ">=" if spec.low_inclusive else ">"
+        raise _fail(path, where, f"must be {op} {spec.low:g}", value)
+    if value > spec.high:
+        raise _fail(path, where, f"must be <= {spec.high:g}", value)
+    return value
+
+
+def _string(path: Path, doc: dict[str, Any], section: str, key: str, default: str | None) -> str:
+    where = f"[{section}] {key}"
+    table = _lookup(doc, section)
+    if table is None or key not in table:
+        if default is not None:
+            return default
+        raise _fail(path, where, "is required", None)
+    value = table[key]
+    if not isinstance(value, str) or not value:
+        raise _fail(path, where, "must be a non-empty string", value)
+    return value
+
+
+def _check_unknown_keys(path: Path, doc: dict[str, Any]) -> None:
+    """Reject keys the schema does not know, so a typo never silently falls back to a default."""
+    known: dict[str, set[str]] = {}
+    for spec in NUMERIC_FIELDS + DESIGN_FIELDS:
+        known.setdefault(spec.section, set()).add(spec.key)
+    for section, key in (*STRING_FIELDS, *LIST_FIELDS):
+        known.setdefault(section, set()).add(key)
+
+    def walk(node: dict[str, Any], prefix: str) -> None:
+        for key, value in node.items():
+            name = f"{prefix}.{key}" if prefix else key
+            if name in known and not isinstance(value, dict):
+                raise _fail(path, f"[{name}]", "must be a table", value)
+            if isinstance(value, dict):
+                if name not in known and not any(k.startswith(name + ".") for k in known):
+                    raise _fail(path, f"[{name}]", "is not a known section", key)
+                walk(value, name)
+            elif key not in known.get(prefix, set()):
+                where = f"[{prefix}] {key}" if prefix else key
+                raise _fail(path, where, "is not a known field", value)
+
+    walk(doc, "")
+
+
+def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
+    """Validated [design] settings with defaults filled in (keys as in the file)."""
+    out: dict[str, Any] = {f.key: _number(path, doc, f) for f in DESIGN_FIELDS}
+    if not out["max_evaluations"].is_integer():
+        raise _fail(path, "[design] max_evaluations", "must be an integer",
+                    out["max_evaluations"])
+    out["max_evaluations"] = int(out["max_evaluations"])
+    crossing = out["bump_length_m"] / out["bump_speed_m_per_s"]
+    if out["bump_duration_s"] <= crossing:
+        raise _fail(path, "[design] bump_duration_s",
+                    f"must exceed the bump crossing time bump_length_m / bump_speed_m_per_s "
+                    f"= {crossing:g} s", out["bump_duration_s"])
+    if out["bump_step_s"] > crossing / 50:
+        raise _fail(path, "[design] bump_step_s",
+                    f"must resolve the bump: <= crossing time / 50 = {crossing / 50:g} s",
+                    out["bump_step_s"])
+    table = _lookup(doc, "design") or {}
+    backoffs = table.get("gamma_backoffs", list(DEFAULT_BACKOFFS))
+    where = "[design] gamma_backoffs"
+    if not isinstance(backoffs, list) or not backoffs:
+        raise _fail(path, where, "must be a non-empty list of numbers", backoffs)
+    for item in backoffs:
+        if isinstance(item, bool) or not isinstance(item, int | float):
+            raise _fail(path, where, "every entry must be a number", item)
+        if not (math.isfinite(item) and 0 < item <= 10):
+            raise _fail(path, where, "every entry must be > 0 and <= 10 (fraction above "
+                        "gamma_opt)", item)
+    if any(prev >= nxt for prev, nxt in zip(backoffs, backoffs[1:], strict=False)):
+        raise _fail(path, where, "must be strictly increasing", backoffs)
+    out["gamma_backoffs"] = [float(b) for b in backoffs]
+    return out
+
+
+def parse_vehicle(text: str, path: Path) -> Vehicle:
+    """Parse and validate vehicle-file text; ``path`` is used for messages and provenance."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:  # the message carries "(at line L, column C)"
+        raise VehicleFileError(f"{path}: TOML syntax error: {exc}") from exc
+    _check_unknown_keys(path, doc)
+    num = {(f.section, f.key): _number(path, doc, f) for f in NUMERIC_FIELDS}
+    txt = {k: _string(path, doc, *k, default=d) for k, d in STRING_FIELDS.items()}
+
+    road_class = txt[("road", "design_class")]
+    if road_class not in ROAD_CLASSES:
+        raise _fail(path, "[road] design_class", f"must be one of {sorted(ROAD_CLASSES)}",
+                    road_class)
+    if num[("road", "nc_per_m")] >= num[("road", "n0_per_m")]:
+        raise _fail(path, "[road] nc_per_m", "must be below n0_per_m (cut-off under reference)",
+                    num[("road", "nc_per_m")])
+    ms, mu = num[("vehicle", "sprung_mass_kg")], num[("vehicle", "unsprung_mass_kg")]
+    if mu >= ms:
+        raise _fail(path, "[vehicle] unsprung_mass_kg", "must be below sprung_mass_kg", mu)
+    ks, kt = num[("vehicle", "suspension_stiffness_N_per_m")], num[("vehicle",
+                                                                      "tire_stiffness_N_per_m")]
+    rate = num[("firmware", "sample_rate_hz")]
+    # Nyquist: the wheel-hop mode sqrt((ks + kt)/mu) must lie well below half the sample rate.
+    wheel_hop_hz = math.sqrt((ks + kt) / mu) / (2 * math.pi)
+    if rate < 10 * wheel_hop_hz:
+        raise _fail(path, "[firmware] sample_rate_hz",
+                    f"must be >= 10x the wheel-hop frequency ({10 * wheel_hop_hz:.0f} Hz)", rate)
+    defl_fs = num[("sensors.suspension_deflection", "full_scale_m")]
+    s_max = num[("limits", "max_stroke_m")]
+    if defl_fs < s_max:
+        raise _fail(path, "[sensors.suspension_deflection] full_scale_m",
+                    f"must cover the stroke limit max_stroke_m = {s_max:g}", defl_fs)
+
+    return Vehicle(
+        path=path,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+        ms=ms,
+        mu=mu,
+        ks=ks,
+        cs=num[("vehicle", "suspension_damping_Ns_per_m")],
+        kt=kt,
+        f_max=num[("limits", "max_force_N")],
+        s_max=s_max,
+        g=num[("limits", "gravity_m_per_s2")],
+        n0=num[("road", "n0_per_m")],
+        nc=num[("road", "nc_per_m")],
+        design_class=road_class,
+        design_speed=num[("road", "design_speed_m_per_s")],
+        sample_rate_hz=rate,
+        deflection_sensor=Sensor(txt[("sensors.suspension_deflection", "dbc_signal")], defl_fs,
+                                 num[("sensors.suspension_deflection", "noise_rms_m")]),
+        acceleration_sensor=Sensor(txt[("sensors.body_acceleration", "dbc_signal")],
+                                   num[("sensors.body_acceleration", "full_scale_m_per_s2")],
+                                   num[("sensors.body_acceleration", "noise_rms_m_per_s2")]),
+        design=_design(path, doc),
+    )
+
+
+def load_vehicle(path: str | Path = DEFAULT_VEHICLE) -> Vehicle:
+    """Read and validate a vehicle file.
+
+    Raises
+    ------
+    VehicleFileError
+        The file is missing, is not valid TOML (file and line given) or breaks a rule (field named).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise VehicleFileError(f"{path}: cannot read vehicle file: {exc.strerror}") from exc
+    return parse_vehicle(text, path)

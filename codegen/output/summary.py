@@ -1,0 +1,121 @@
+"""build/codegen/design.json (the bench's controllers) and summary.json + its printed table."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from codegen.output.emit import q_format
+from codegen.pipeline import CONTROLLERS, LoopCheck, Result
+
+OUTPUT_NAMES = ("body_acc", "stroke_ratio", "tire_load_ratio", "force_ratio")
+
+
+def design_json(result: Result) -> dict:
+    """design.json exactly as docs/architecture.md specifies (plus which controller is fixed)."""
+    controllers = {n: result.discrete[n].to_json() for n in CONTROLLERS}
+    controllers["passive"] = {"A": [], "B": [], "C": [], "D": [[0, 0]], "E": [],
+                              "description": "passive suspension: no actuator force"}
+    return {
+        "schema": 1,
+        "vehicle_sha256": result.vehicle.sha256,
+        "dt_s": result.vehicle.dt,
+        "force_limit_N": result.vehicle.f_max,
+        "inputs": ["susp_defl_m", "body_acc_m_s2"],
+        "controllers": controllers,
+        "fixed": result.quantized.tables.to_json(),
+        "fixed_controller": result.firmware_controller,
+    }
+
+
+def _loop(loop: LoopCheck) -> dict:
+    return {
+        "spectral_radius": loop.spectral_radius,
+        "stability_margin": loop.margin,
+        "hinf": loop.hinf,
+        "hinf_freq_rad_s": loop.hinf_freq_rad_s,
+        "hinf_continuous": None if math.isnan(loop.hinf_continuous) else loop.hinf_continuous,
+        "rms": dict(zip(OUTPUT_NAMES, loop.rms, strict=False)),
+        "rms_continuous": None if math.isnan(loop.rms_continuous[0]) else dict(
+            zip(OUTPUT_NAMES, loop.rms_continuous, strict=False)),
+        "actuator_vector_margin": loop.margins.vector,
+        "actuator_vector_margin_freq_rad_s": loop.margins.freq_rad_s,
+        "guaranteed_gain_margin": [loop.margins.gain_down, loop.margins.gain_up],
+        "guaranteed_phase_margin_deg": loop.margins.phase_deg,
+    }
+
+
+def summary(result: Result) -> dict:
+    """Design report: γ, weights, discrete loops, Q formats, overflow headroom, errors."""
+    q, t = result.quantized, result.quantized.tables
+    design = result.design.summary() if hasattr(result.design, "summary") else {}
+    float_hinf = result.loops[result.firmware_controller].hinf
+    return {
+        "vehicle": str(result.vehicle.path.name),
+        "vehicle_sha256": result.vehicle.sha256,
+        "dbc_sha256": result.protocol.sha256,
+        "design": design,
+        "discretisation": "plant exact ZOH; controller ZOH of its inputs (y', u); the raw "
+                          "accelerometer's force term removed with the state u_{k-1}",
+        "discrete_loops": {n: _loop(result.loops[n]) for n in CONTROLLERS},
+        "firmware_controller": result.firmware_controller,
+        "realisation": q.realization,
+        "realisation_candidates": {n: {"error_bound_N": c.proof.error_bound_raw *
+                                       t.force_scale,
+                                       "acc_headroom_bits": c.proof.acc_headroom_bits}
+                                   for n, c in result.candidates.items()},
+        "quantised_loop": _loop(result.quantized_loop),
+        "quantised_hinf_rel_change": abs(result.quantized_loop.hinf - float_hinf) / float_hinf,
+        "states": [{"q_format": q_format(s), "lsb": s, "bound": b, "headroom_bits": h,
+                    "row_shift": sh}
+                   for s, b, h, sh in zip(t.state_scale, t.bounds.state,
+                                          q.proof.state_headroom_bits, t.state_shift,
+                                          strict=True)],
+        "out_shift": t.out_shift,
+        "out_acc_bound": t.bounds.out_acc,
+        "state_acc_bound": list(t.bounds.state_acc),
+        "acc_headroom_bits": q.proof.acc_headroom_bits,
+        "l1_steps": q.proof.l1_steps,
+        "error_bound_N": {"rounding": q.proof.rounding_error_raw * t.force_scale,
+                          "coefficients": q.proof.coefficient_error_raw * t.force_scale,
+                          "total": result.promise_N,
+                          "rounding_rms_noise_model": q.proof.rounding_rms_raw * t.force_scale},
+        "measured_error_N": {n: c.max_error_N for n, c in result.comparisons.items()},
+    }
+
+
+def table(s: dict) -> str:
+    """The summary as a plain-text table for the terminal."""
+    lines = [f"vehicle {s['vehicle']}  firmware controller {s['firmware_controller']} "
+             f"({s['realisation']} realisation)"]
+    d = s["design"]
+    for key in ("gamma_opt", "gamma_used", "slycot_gamma_opt"):
+        if key in d:
+            lines.append(f"  {key:<20} {d[key]}")
+    if "weights" in d:
+        lines.append(f"  {'weights':<20} {json.dumps(d['weights'])}")
+    lines.append(f"  {'loop':<10}{'max|λ|':>10}{'1-max|λ|':>10}{'H∞ disc':>9}{'H∞ cont':>9}"
+                 f"{'acc RMS':>9}{'(cont)':>9}{'vec.marg':>9}{'PM≥':>6}")
+    loops = dict(s["discrete_loops"], quantised=s["quantised_loop"])
+    for name, lp in loops.items():
+        hc = lp["hinf_continuous"]
+        rc = lp["rms_continuous"]
+        lines.append(f"  {name:<10}{lp['spectral_radius']:>10.7f}{lp['stability_margin']:>10.2e}"
+                     f"{lp['hinf']:>9.4f}{'' if hc is None else f'{hc:.4f}':>9}"
+                     f"{lp['rms']['body_acc']:>9.4f}"
+                     f"{'' if rc is None else format(rc['body_acc'], '.4f'):>9}"
+                     f"{lp['actuator_vector_margin']:>9.3f}"
+                     f"{lp['guaranteed_phase_margin_deg']:>5.0f}°")
+    lines.append(f"  quantised H∞ change {100 * s['quantised_hinf_rel_change']:.5f} %")
+    lines.append(f"  {'state':<6}{'Q format':>10}{'bound':>14}{'headroom':>10}{'shift':>7}")
+    for i, st in enumerate(s["states"]):
+        lines.append(f"  x{i:<5}{st['q_format']:>10}{st['bound']:>14}"
+                     f"{st['headroom_bits']:>9.2f}b{st['row_shift']:>7}")
+    lines.append(f"  accumulators: headroom {s['acc_headroom_bits']:.2f} bits below INT64_MAX; "
+                 f"out_shift {s['out_shift']}")
+    e = s["error_bound_N"]
+    lines.append(f"  |fixed - float| bound {e['total']:.4f} N (rounding {e['rounding']:.4f}, "
+                 f"coefficients {e['coefficients']:.4f}); rounding-noise RMS "
+                 f"{e['rounding_rms_noise_model']:.4f} N; measured max " +
+                 ", ".join(f"{n} {v:.4f}" for n, v in s["measured_error_N"].items()))
+    return "\n".join(lines)

@@ -1,0 +1,363 @@
+"""Entry point of the design part: vehicle file → C1 (H∞), C2 (frequency-weighted H∞), LQG.
+
+``design_all(vehicle)`` builds the quarter-car plant at the design road class and speed, chooses
+for each design the z2 weights (and for C1/C2 the γ back-off) that minimise the random-road RMS body
+acceleration while every limit of the design scenarios holds (``codegen.synthesis.weight_search``),
+and
+reports the linear closed-loop figures of passive, C1, C2 and LQG. See docs/design.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from codegen.analysis import discretize as dz
+from codegen.analysis.closed_loop import (
+    QUANTITIES,
+    Scenarios,
+    assess,
+    comfort_rms,
+    lyapunov_rms,
+    output_scales,
+    passive_controller,
+    spectral_abscissa,
+)
+from codegen.inputs.vehicle import Vehicle
+from codegen.model.observer import ObserverController
+from codegen.model.quarter_car import Plant, quarter_car
+from codegen.synthesis.comfort_weight import WK_PARAMETERS, comfort_weight
+from codegen.synthesis.hinf import (
+    SynthesisError,
+    central_controller,
+    closed_loop_norm,
+    gamma_optimal,
+    slicot_gamma_opt,
+)
+from codegen.synthesis.lqg import lqg_bound
+from codegen.synthesis.weight_search import SearchResult, SearchSettings, search
+from codegen.synthesis.weights import StateSpaceFilter, weighted_plant
+
+__all__ = ["DesignResult", "ObserverController", "design_all"]
+
+# The gain printed in Sect. 4.1 of the paper, K = 1e4 [1.6783 0.0823 0.0015 0.0981 0.0160].
+PAPER_GAIN = 1e4 * np.array([[1.6783, 0.0823, 0.0015, 0.0981, 0.0160]])
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """Everything the rest of the tool chain needs from the design (see ``summary``)."""
+
+    vehicle: Vehicle
+    plant: Plant                                   # design plant (design class & speed)
+    controllers: dict[str, ObserverController]     # keys "c1", "c2", "lqg"
+    gamma_opt: float
+    gamma_used: float
+    slycot_gamma_opt: float | None
+    weights: dict[str, float]                      # chosen C1 z2 weights and back-off
+    search_table: list[dict]                       # every candidate tried and why kept/rejected
+    linear_metrics: dict[str, dict]                # "passive", "c1", "c2", "lqg": rms & bump peaks
+    searches: dict[str, dict]                      # per design: chosen weights, γ, active limit
+    checks: dict[str, object]                      # SLICOT, closed-loop norm, paper K, ...
+
+    def summary(self) -> dict:
+        """JSON-able summary for build/codegen/summary.json."""
+        return {
+            "design_road": {"class": self.plant.road_class, "speed_m_per_s": self.plant.speed},
+            "gamma_opt": self.gamma_opt,
+            "gamma_used": self.gamma_used,
+            "slycot_gamma_opt": self.slycot_gamma_opt,
+            "weights": self.weights,
+            "designs": self.searches,
+            "linear_metrics": self.linear_metrics,
+            "rms_body_acc_m_s2": {k: v["rms"]["body_acc_m_s2"]
+                                  for k, v in self.linear_metrics.items()},
+            "checks": self.checks,
+            "controllers": {k: c.to_json() for k, c in self.controllers.items()},
+            "search_table": self.search_table,
+        }
+
+
+def _scenarios(vehicle: Vehicle) -> Scenarios:
+    d = vehicle.design
+    return Scenarios(rms_multiple=d["rms_multiple"], bump_height=d["bump_height_m"],
+                     bump_length=d["bump_length_m"], bump_speed=d["bump_speed_m_per_s"],
+                     bump_duration=d["bump_duration_s"], bump_step=d["bump_step_s"])
+
+
+def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceFilter | None,
+                      name: str, description: str):
+    """synthesise(weights, backoff) for the central H∞ controller at γ = (1 + backoff) γ_opt
+    (backoff None: γ = ∞, the H2/LQG controller). γ_opt is cached per weight set."""
+    gammas: dict[tuple, float] = {}
+
+    def synthesise(weights: dict[str, float], backoff: float | None):
+        gp = weighted_plant(plant, weights, body_acc_filter)
+        if backoff is None:
+            ctrl, _ = central_controller(gp, math.inf, name, description)
+            return ctrl, {}
+        key = tuple(sorted(weights.items()))
+        if key not in gammas:
+            # the last γ_opt found is a close guess: the search moves in small steps
+            guess = next(reversed(gammas.values())) if gammas else None
+            gammas[key] = gamma_optimal(gp, rel_tol, guess)[1]
+        gamma = (1.0 + backoff) * gammas[key]
+        ctrl, _ = central_controller(gp, gamma, name, description)
+        return ctrl, {"gamma_opt": gammas[key], "gamma": gamma}
+
+    return synthesise
+
+
+def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
+    """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?
+    Where it does: the random-road RMS (SI) of that full-state feedback (no sensor noise)."""
+    out = {}
+    for sign, label in ((-1.0, "u=-Kx"), (1.0, "u=+Kx")):
+        A = plant.A + sign * plant.Bu @ PAPER_GAIN
+        abscissa = spectral_abscissa(A)
+        out[label] = {"max_real_pole": abscissa, "stable": abscissa < 0}
+        if abscissa < 0:
+            rms = lyapunov_rms(A, plant.Bw, plant.Cz + sign * plant.Dzu @ PAPER_GAIN, label)
+            out[label]["rms"] = dict(zip(QUANTITIES, map(float, rms * output_scales(vehicle)),
+                                         strict=True))
+    return out
+
+
+STROKE_SCALE_STEP = 0.8        # _tighten_stroke_for_margin scans the stroke-limit factor down
+STROKE_SCALE_MIN = 0.02         # by this ratio, gives up below this factor
+STROKE_SCALE_TOL = 0.005        # and bisects the factor to this resolution
+
+
+def _tighten_stroke_for_margin(plant: Plant, rms_multiple: float, description: str,
+                               progress: Callable[[str], None], check) -> tuple | None:
+    """The LQG bound with its random-road stroke limit scaled by the loosest factor s (to
+    ``STROKE_SCALE_TOL``) whose optimum passes ``check``: scan s down from 1 by
+    ``STROKE_SCALE_STEP`` until it passes, then bisect against the last refused factor. Each
+    trial is the exact Lagrange-dual optimum of the tightened problem.
+
+    The unconstrained bound loses its margin at DC: with a loose stroke limit the optimum cancels
+    nearly all of the spring's static stiffness (1 + G(0) ≈ 0.02), and a little more actuator
+    gain makes the static stiffness negative. A tighter stroke limit is what keeps it positive.
+    ``check(bound) -> (SampledCheck, Assessment)``; returns (bound, s, SampledCheck, Assessment)
+    or None when no s ≥ ``STROKE_SCALE_MIN`` passes.
+    """
+    def trial(scale: float):
+        try:
+            b = lqg_bound(plant, rms_multiple, description, lambda _m: None, (scale, 1.0, 1.0))
+        except SynthesisError:
+            return None
+        sampled, a = check(b)
+        ok = sampled.reason is None and a.worst[1] <= 1.0
+        progress(f"  lqg stroke limit x {scale:.4f}: rms {b.rms_body_acc:.4f}, "
+                 + (f"vector margin {sampled.vector_margin:.3f}"
+                    if sampled.vector_margin is not None else sampled.reason or "")
+                 + f", {a.worst[0]} at {a.worst[1]:.3f} -> {'ok' if ok else 'refused'}")
+        return (b, scale, sampled, a) if ok else False
+
+    failed, scale = 1.0, STROKE_SCALE_STEP
+    while True:
+        found = trial(scale)
+        if found:
+            break
+        if found is None or scale * STROKE_SCALE_STEP < STROKE_SCALE_MIN:
+            return None
+        failed, scale = scale, scale * STROKE_SCALE_STEP
+    passed = scale
+    while failed - passed > STROKE_SCALE_TOL:
+        mid = 0.5 * (failed + passed)
+        result = trial(mid)
+        if result:
+            found, passed = result, mid
+        else:
+            failed = mid
+    return found
+
+
+def _fastest_pole_hz(ctrl: ObserverController) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(ctrl.A)))) / (2 * math.pi) if ctrl.nx else 0.0
+
+
+def _search_json(result: SearchResult) -> dict:
+    best = result.best
+    return {"method": "grid + pattern search (codegen.synthesis.weight_search)",
+            "weights": best.weights,
+            "backoff": best.backoff, **best.info,
+            "active_constraint": result.active_constraint, "active_ratio": result.active_ratio,
+            "candidates": len(result.table)}
+
+
+def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> DesignResult:
+    """Design C1, C2 and LQG for a vehicle and report their linear closed-loop figures.
+
+    Raises
+    ------
+    SynthesisError
+        A design has no weight choice meeting every limit, or a cross-check fails.
+    """
+    # Thousands of 5–20-state solves: multi-threaded BLAS only adds hand-over cost, and on a
+    # loaded 2-core machine its spinning threads made a 14×14 triangular solve 300× slower.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _design_all(vehicle, progress)
+
+
+def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResult:
+    d = vehicle.design
+    plant = quarter_car(vehicle, vehicle.design_class, vehicle.design_speed)
+    scenarios = _scenarios(vehicle)
+    settings = SearchSettings(weight_min=d["weight_min"], weight_max=d["weight_max"],
+                              min_step_decades=d["search_min_step_decades"],
+                              max_evaluations=d["max_evaluations"])
+    backoffs = tuple(d["gamma_backoffs"])
+    rel_tol = d["gamma_rel_tol"]
+    wk = comfort_weight()
+
+    def assess_on_plant(ctrl: ObserverController, with_bump: bool):
+        return assess(plant, ctrl, vehicle, scenarios, with_bump)
+
+    # Every design must work at the firmware rate: the back end's own discretisation and sampled
+    # loop (codegen.analysis.discretize), max|λ| ≤ SAMPLED_RADIUS_MAX and vector margin ≥
+    # VECTOR_MARGIN_MIN.
+    sampled_plant = dz.plant_zoh(plant, vehicle.dt)
+
+    def implementable(ctrl: ObserverController, full: bool) -> tuple[str | None, dict]:
+        check = dz.sampled_loop_check(sampled_plant, ctrl, with_margin=full)
+        return check.reason, check.info()
+
+    lqg_description = ("H2/LQG output feedback on the same sensors and noise: the best RMS body "
+                       "acceleration of any linear controller under the random-road limits")
+    progress("design lqg: Lagrange-dual bound on the random-road limits")
+    try:
+        bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
+    except SynthesisError as exc:     # the LQG design then falls back to the weight search
+        bound, bound_failure = None, str(exc)
+        progress(f"  {exc}")
+    lqg, stroke_scale = bound, 1.0
+    if bound is not None:
+        lqg_check = assess_on_plant(bound.controller, True)
+        lqg_sampled = bound_sampled = dz.sampled_loop_check(sampled_plant, bound.controller)
+    if bound is not None and bound_sampled.reason and lqg_check.worst[1] <= 1.0:
+        progress(f"  lqg bound is not implementable: {bound_sampled.reason}; tightening its "
+                 "stroke limit until the sampled loop has the margin")
+        tightened = _tighten_stroke_for_margin(
+            plant, scenarios.rms_multiple, lqg_description, progress,
+            lambda b: (dz.sampled_loop_check(sampled_plant, b.controller),
+                       assess_on_plant(b.controller, True)))
+        if tightened is not None:
+            lqg, stroke_scale, lqg_sampled, lqg_check = tightened
+    specs = {
+        "c1": (backoffs, None, "H-infinity output feedback on [zs-zu, body acc], central "
+                               "controller (DGKF), z2 weights chosen for the limits"),
+        "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
+                             "z2 weights chosen for the limits"),
+    }
+    if bound is None:
+        bound_json: dict = {"failed": bound_failure}
+    else:
+        bound_json = {"weights": bound.weights, "multipliers": bound.multipliers,
+                      "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
+                      "iterations": bound.iterations, **bound_sampled.info()}
+    if bound is None or lqg_check.worst[1] > 1.0 or lqg_sampled.reason:
+        why = ("failed" if bound is None else
+               f"breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f})"
+               if lqg_check.worst[1] > 1.0 else f"is not implementable: {lqg_sampled.reason}")
+        bound_json["not_used_because"] = why
+        progress(f"  lqg bound {why}: searching LQG weights for every limit instead")
+        specs["lqg"] = (None, None, "H2/LQG output feedback on the same sensors and noise, z2 "
+                        "weights searched for every limit and the sampled-loop margin (the "
+                        "Lagrange-dual bound " + why + ")")
+    elif stroke_scale < 1.0:
+        lqg = dataclasses.replace(lqg, controller=dataclasses.replace(
+            lqg.controller, description=lqg_description + f" with the stroke limit tightened "
+            f"to {stroke_scale:.4f} x so that the sampled loop has its actuator margin"))
+    results: dict[str, SearchResult] = {}
+    for name, (levels, filt, description) in specs.items():
+        progress(f"design {name}: searching z2 weights"
+                 + (" and gamma back-off" if levels else ""))
+        synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
+        results[name] = search(name, synth, assess_on_plant, levels, settings, progress,
+                               extra_starts=(bound.weights,) if bound else (),
+                               implementable=implementable)
+
+    controllers = {name: r.best.controller for name, r in results.items()}
+    searches = {k: _search_json(r) for k, r in results.items()}
+    if "lqg" not in results:
+        controllers["lqg"] = lqg.controller
+        searches["lqg"] = {"method": "Lagrange dual (codegen.synthesis.lqg)"
+                                     + (", stroke limit tightened for the sampled-loop margin"
+                                        if stroke_scale < 1.0 else ""),
+                           "weights": lqg.weights, "backoff": None,
+                           "multipliers": lqg.multipliers, "duality_gap": lqg.duality_gap,
+                           "stroke_limit_scale": stroke_scale,
+                           "active_constraint": lqg_check.worst[0],
+                           "active_ratio": lqg_check.worst[1], "candidates": lqg.iterations,
+                           **lqg_sampled.info()}
+    searches["lqg"]["bound"] = bound_json
+    c1 = results["c1"].best
+    gp_c1 = weighted_plant(plant, c1.weights)
+    checks: dict[str, object] = {
+        "c1_weighted_closed_loop_norm": closed_loop_norm(
+            gp_c1, c1.controller.A + c1.controller.Bu @ c1.controller.C, c1.controller.By,
+            c1.controller.C),
+        "paper_gain": paper_gain_check(plant, vehicle),
+        "controller_fastest_pole_hz": {k: _fastest_pole_hz(c) for k, c in controllers.items()},
+        "controller_spectral_abscissa": {k: c.spectral_abscissa()
+                                         for k, c in controllers.items()},
+        "c2_weight": {"name": wk.name, **WK_PARAMETERS},
+        "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc if bound else None,
+        "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
+                                 "vector_margin_min": dz.VECTOR_MARGIN_MIN,
+                                 "sample_rate_hz": 1.0 / vehicle.dt},
+    }
+    if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):
+        raise SynthesisError(f"c1: closed-loop norm {checks['c1_weighted_closed_loop_norm']:.6g} "
+                             f"exceeds gamma {c1.info['gamma']:.6g}")
+    slycot_gamma = slicot_gamma_opt(gp_c1, rel_tol)
+    checks["slycot_vs_ours_rel_diff"] = slycot_gamma / c1.info["gamma_opt"] - 1.0
+    all_ctrls = {"passive": passive_controller(), **controllers}
+    metrics = {}
+    for name, ctrl in all_ctrls.items():
+        a = assess(plant, ctrl, vehicle, scenarios, True)
+        comfort = comfort_rms(plant, ctrl, wk)
+        metrics[name] = a.to_json() | {"rms_wk_body_acc_m_s2": comfort,
+                                       "worst_constraint": a.worst[0],
+                                       "worst_ratio": a.worst[1]}
+    weights = dict(c1.weights) | {"backoff": c1.backoff}
+    table = [c.row() | {"design": name} for name, r in results.items() for c in r.table]
+    result = DesignResult(
+        vehicle=vehicle, plant=plant, controllers=controllers,
+        gamma_opt=c1.info["gamma_opt"], gamma_used=c1.info["gamma"],
+        slycot_gamma_opt=slycot_gamma, weights=weights, search_table=table,
+        linear_metrics=metrics, searches=searches,
+        checks=checks)
+    progress(format_table(result))
+    return result
+
+
+def format_table(result: DesignResult) -> str:
+    """The closing table: what was chosen and why, and the linear figures."""
+    lines = [f"gamma_opt (ours) = {result.gamma_opt:.6g}, SLICOT SB10AD = "
+             f"{result.slycot_gamma_opt if result.slycot_gamma_opt is not None else 'n/a'}, "
+             f"gamma used = {result.gamma_used:.6g}"]
+    lines.append(f"{'design':8s} {'w_stroke':>9s} {'w_tire':>9s} {'w_force':>9s} {'backoff':>8s}"
+                 f"  active constraint")
+    for name, s in result.searches.items():
+        w = s["weights"]
+        bo = f"{s['backoff']:.3f}" if s["backoff"] is not None else "-"
+        lines.append(f"{name:8s} {w['stroke']:9.4g} {w['tire_load']:9.4g} {w['force']:9.4g} "
+                     f"{bo:>8s}  {s['active_constraint']} at {s['active_ratio']:.3f} x limit")
+    lines.append(f"{'':8s} {'RMS acc':>9s} {'RMS Wk':>9s} {'3RMS str':>9s} {'3RMS load':>9s} "
+                 f"{'3RMS F':>9s} {'bump str':>9s} {'bump load':>9s} {'bump F':>9s}"
+                 "  (ratios to limits)")
+    for name, m in result.linear_metrics.items():
+        r = m["limit_ratios"]
+        lines.append(
+            f"{name:8s} {m['rms']['body_acc_m_s2']:9.4f} {m['rms_wk_body_acc_m_s2']:9.4f} "
+            + " ".join(f"{r[k]:9.3f}" for k in ("rms:stroke_m", "rms:tire_load_N", "rms:force_N",
+                                                  "bump:stroke_m", "bump:tire_load_N",
+                                                  "bump:force_N")))
+    return "\n".join(lines)

@@ -1,0 +1,129 @@
+"""Golden vectors: sensor sequences, the fixed-point forces and the float forces on the same inputs.
+
+``python -m codegen --reports-only --golden build/codegen/golden [--vehicle PATH]`` writes one CSV
+per sequence, header ``defl_raw,acc_raw,force_raw,force_float_N``, one row per step from x_0 = 0:
+
+* ``step``: deflection step of 10 mm (acc 0) held for 2 s;
+* ``random_road``: the sensor samples (rounded to counts) of the float closed loop on the design
+  road (class and speed of the vehicle file) with sensor noise, 5 s;
+* ``square_fullscale``: both inputs full-scale int16 square waves (periods 40 and 14 steps), the
+  extreme states of the overflow proof (the force sits in the clamp);
+* ``square_in_range``: square waves of 1 mm and 0.5 m/s² (periods 400 and 120 steps), large steps
+  that keep the force out of the clamp, so every output count is compared;
+* ``random_int16``: independent uniform int16 samples;
+* ``saturating``: acceleration held at +/- full scale for 400-step blocks, which drives the force
+  into the clamp both ways.
+
+``force_raw`` is :class:`codegen.implement.fixedpoint.FixedController`; ``force_float_N`` is the
+float
+discrete controller (same realisation, unquantised coefficients) given the same sensor samples and
+the same applied force (``E`` input: the force the actuator actually received, the fixed one), then
+clamped. With identical inputs the difference is bounded by the proof's promise
+(:attr:`codegen.implement.quantize.Proof.error_bound_raw`), which :func:`compare` checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen.analysis.discretize import DiscreteController, DiscretePlant
+from codegen.files import write_text_atomic
+from codegen.implement.fixedpoint import INT16_MAX, INT16_MIN, FixedController, FixedTables
+
+SEED = 20220171  # fixed: golden vectors are reproducible
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One sequence: raw inputs, fixed forces (counts), float forces (N), max |difference| (N)."""
+
+    name: str
+    inputs: np.ndarray
+    force_raw: np.ndarray
+    force_float: np.ndarray
+    force_scale: float
+
+    @property
+    def max_error_N(self) -> float:
+        return float(np.max(np.abs(self.force_raw * self.force_scale - self.force_float)))
+
+
+def to_counts(y_si: np.ndarray, input_scale) -> np.ndarray:
+    """Round SI samples to sensor counts, saturating at the int16 range as the sensor would."""
+    raw = np.rint(np.asarray(y_si) / np.asarray(input_scale))
+    return np.clip(raw, INT16_MIN, INT16_MAX).astype(np.int64)
+
+
+def closed_loop_sensors(dp: DiscretePlant, dc: DiscreteController, input_scale, force_limit: float,
+                        steps: int, seed: int = SEED) -> np.ndarray:
+    """Raw sensor counts of the float closed loop driven by unit-intensity noise (variance 1/T).
+
+    x⁺ = Φ x + Γu u + Γw w, y = Cy x + Dyu u_{k−1} + Dyw w, rounded to counts, controller in the
+    loop with its clamp (docs/architecture.md timing).
+    """
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal((steps, dp.Bw.shape[1])) / np.sqrt(dp.dt)
+    x, xc, u_prev = np.zeros(dp.A.shape[0]), np.zeros(dc.nx), 0.0
+    out = np.empty((steps, 2), np.int64)
+    scale = np.asarray(input_scale)
+    for k in range(steps):
+        y_raw = to_counts(dp.Cy @ x + dp.Dyu[:, 0] * u_prev + dp.Dyw @ w[k], scale)
+        y = y_raw * scale
+        u = min(max(float(dc.C[0] @ xc + dc.D[0] @ y), -force_limit), force_limit)
+        xc = dc.A @ xc + dc.B @ y + dc.E[:, 0] * u
+        x = dp.A @ x + dp.Bu[:, 0] * u + dp.Bw @ w[k]
+        out[k], u_prev = y_raw, u
+    return out
+
+
+def sequences(dp: DiscretePlant, dc: DiscreteController, input_scale, force_limit: float
+              ) -> dict[str, np.ndarray]:
+    """The golden input sequences (module docstring), raw int counts, N x 2."""
+    rng = np.random.default_rng(SEED + 1)
+    k = np.arange(2000)
+    step = np.zeros((2000, 2), np.int64)
+    step[:, 0] = round(0.01 / input_scale[0])
+    square = np.column_stack([np.where((k // 20) % 2, INT16_MIN, INT16_MAX),
+                              np.where((k // 7) % 2, INT16_MAX, INT16_MIN)])
+    square_in_range = np.column_stack([
+        np.where((k // 200) % 2, -1, 1) * round(0.001 / input_scale[0]),
+        np.where((k // 60) % 2, 1, -1) * round(0.5 / input_scale[1])])
+    saturating = np.zeros((2000, 2), np.int64)
+    saturating[:, 1] = np.where((k // 400) % 2, INT16_MIN, INT16_MAX)
+    return {
+        "step": step,
+        "random_road": closed_loop_sensors(dp, dc, input_scale, force_limit, 5000),
+        "square_fullscale": square.astype(np.int64),
+        "square_in_range": square_in_range.astype(np.int64),
+        "random_int16": rng.integers(INT16_MIN, INT16_MAX + 1, size=(2000, 2)),
+        "saturating": saturating,
+    }
+
+
+def compare(name: str, tables: FixedTables, float_raw: DiscreteController, inputs: np.ndarray
+            ) -> Comparison:
+    """Run the fixed model and the float controller (raw coordinates) on the same inputs."""
+    fixed = FixedController(tables)
+    xf = np.zeros(float_raw.nx)
+    lim = tables.force_limit_raw
+    force_raw = np.empty(len(inputs), np.int64)
+    force_float = np.empty(len(inputs))
+    c, h, a, b, e = float_raw.C[0], float_raw.D[0], float_raw.A, float_raw.B, float_raw.E[:, 0]
+    for k, (d, acc) in enumerate(inputs):
+        u = fixed.step(int(d), int(acc))
+        y = np.array([d, acc], float)
+        force_float[k] = min(max(float(c @ xf + h @ y), -lim), lim) * tables.force_scale
+        xf = a @ xf + b @ y + e * u          # the applied (fixed) force, as on the bench
+        force_raw[k] = u
+    return Comparison(name, np.asarray(inputs), force_raw, force_float, tables.force_scale)
+
+
+def write_csv(path: Path, comp: Comparison) -> Path:
+    """Header line, then ``defl_raw,acc_raw,force_raw,force_float_N`` per step (atomic)."""
+    lines = ["defl_raw,acc_raw,force_raw,force_float_N"]
+    lines += [f"{d},{a},{f},{g:.6f}" for (d, a), f, g in zip(comp.inputs, comp.force_raw,
+                                                               comp.force_float, strict=True)]
+    return write_text_atomic(path, "\n".join(lines) + "\n", encoding="ascii")

@@ -1,0 +1,385 @@
+"""The bench's CAN link to the firmware: SocketCAN via python-can, frames coded by cantools.
+
+Frames come from ``firmware/protocol/suspension.dbc`` (docs/architecture.md, "CAN protocol"):
+``SensorFrame`` 0x100 (bench -> ECU), ``ForceCmd`` 0x200 (ECU -> bench, one per sensor frame,
+carrying ``SensorCounterEcho``) and ``EcuStatus`` 0x300 (ECU, every 10 periods). Every frame is
+E2E-protected (:mod:`hil.can.e2e`); the bench stamps what it sends and checks what it receives.
+
+Two ways to run a step:
+
+- lock-step (default): send sensor frame ``k``, wait up to ``timeout_s`` for the force frame that
+  echoes ``k``'s counter, return its force. As fast as the bus allows; deterministic.
+- real time: sensor frame ``k`` is sent at ``t0 + k T`` by the wall clock; the link measures the
+  sensor-to-force latency (send instant to the kernel's receive timestamp of the answer), the
+  send-instant jitter, and counts force frames that arrive after the next period began (late).
+
+A sensor frame without an acceptable answer in ``timeout_s`` is ``lost``; the actuator then holds
+the last accepted force (ZOH, as the model does). Every frame sent or received is written to a
+python-can log (``.log``: candump format, readable by ``candump``/``canplayer`` and cantools).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import can
+import cantools
+
+from hil.can.e2e import E2EReceiver, E2ESender, E2EStatus
+from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
+from hil.can.interface import BusError, can_interfaces
+
+REPO = Path(__file__).resolve().parents[2]
+DBC_PATH = REPO / "firmware" / "protocol" / "suspension.dbc"
+LOCKSTEP_ECU_TIMEOUT_MS = 10_000
+
+SENSOR_FRAME, FORCE_CMD, ECU_STATUS = "SensorFrame", "ForceCmd", "EcuStatus"
+# Frame -> (CAN id, signals the bench relies on), checked against the DBC on load.
+EXPECTED_FRAMES = {
+    SENSOR_FRAME: (0x100, ("SensorCRC", "SensorCounter", "SuspDefl", "BodyAcc")),
+    FORCE_CMD: (0x200, ("ForceCRC", "ForceCounter", "SensorCounterEcho", "Force")),
+    ECU_STATUS: (0x300, ("StatusCRC", "StatusCounter", "EcuMode", "FaultFlags",
+                         "RejectedFrames", "MissedFrames", "Overruns")),
+}
+# EcuStatus.FaultFlags bit -> meaning (DBC comment of the signal).
+FAULT_BITS = {0: "sensor_timeout", 1: "crc_errors", 2: "sequence_errors",
+              3: "signal_out_of_range", 4: "loop_overrun", 5: "repeated_frames"}
+
+
+class ProtocolError(RuntimeError):
+    """The DBC does not define the frames and signals the bench needs; names the frame/signal."""
+
+
+# --------------------------------------------------------------------------------------------
+# Frames
+
+
+def load_protocol(dbc_path: Path = DBC_PATH) -> cantools.database.Database:
+    """Load the DBC and check it has the frames, ids and signals in ``EXPECTED_FRAMES``."""
+    try:
+        db = cantools.database.load_file(str(dbc_path))
+    except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
+        raise ProtocolError(f"{dbc_path}: cannot load the CAN database: {exc}") from exc
+    for name, (frame_id, signals) in EXPECTED_FRAMES.items():
+        try:
+            message = db.get_message_by_name(name)
+        except KeyError:
+            raise ProtocolError(f"{dbc_path}: frame {name} is missing") from None
+        if message.frame_id != frame_id or message.length != 8:
+            raise ProtocolError(f"{dbc_path}: frame {name} must be id {frame_id:#x} with 8 bytes, "
+                                f"is {message.frame_id:#x} with {message.length}")
+        have = {s.name for s in message.signals}
+        for signal in signals:
+            if signal not in have:
+                raise ProtocolError(f"{dbc_path}: frame {name} has no signal {signal}")
+    return db
+
+
+@dataclass(frozen=True)
+class ForceReply:
+    """One decoded ForceCmd: the force (N and raw 0.1 N counts), counters, E2E status, rx time."""
+
+    force_N: float
+    force_raw: int
+    echo: int
+    counter: int
+    status: E2EStatus
+    timestamp: float
+
+
+@dataclass(frozen=True)
+class EcuStatusReport:
+    """One decoded EcuStatus frame."""
+
+    mode: str
+    fault_flags: int
+    faults: tuple[str, ...]
+    rejected_frames: int
+    missed_frames: int
+    overruns: int
+    counter: int
+    status: E2EStatus
+
+    def as_dict(self) -> dict:
+        """JSON-ready form (status as its name)."""
+        out = asdict(self)
+        out["faults"] = list(self.faults)
+        out["status"] = self.status.value
+        return out
+
+
+def _percentile(sorted_values: list[float], q: float) -> float:
+    """Nearest-rank percentile of an ascending list."""
+    rank = max(1, math.ceil(q / 100.0 * len(sorted_values)))
+    return sorted_values[rank - 1]
+
+
+class FirmwareLink:
+    """ControllerLink (see hil.sim.controllers) to the firmware over one SocketCAN interface.
+
+    :meth:`step` is the bench's call; :meth:`exchange` and :meth:`send_payload` are the lower
+    layers the protocol tests use to send hand-made (faulty) frames.
+    """
+
+    name = "firmware"
+
+    def __init__(self, bus: can.BusABC, iface: str, log_writer: can.Listener, *,
+                 realtime: bool = False, period_s: float = 0.001, timeout_s: float = 1.0,
+                 db: cantools.database.Database | None = None):
+        if not period_s > 0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        if not timeout_s > 0:
+            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        self.db = db if db is not None else load_protocol()
+        self.sensor_msg = self.db.get_message_by_name(SENSOR_FRAME)
+        self.force_msg = self.db.get_message_by_name(FORCE_CMD)
+        self.status_msg = self.db.get_message_by_name(ECU_STATUS)
+        self.bus, self.iface, self.log_writer = bus, iface, log_writer
+        self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
+        self.sender = E2ESender(self.sensor_msg.frame_id)
+        self.force_rx = E2EReceiver(self.force_msg.frame_id)
+        self.status_rx = E2EReceiver(self.status_msg.frame_id)
+        self.counts = {"sent": 0, "received": 0, "lost": 0, "e2e_errors": 0,
+                       "status_received": 0, "stale": 0}
+        self.last_status: EcuStatusReport | None = None
+        self.force_N = 0.0
+        self._closed = False
+        # real-time bookkeeping
+        self._t0: float | None = None
+        self._slot = 0
+        self._latency: list[float] = []
+        self._send_delay: list[float] = []
+        self._late = 0
+        self._bench_overruns = 0
+
+    # -- low level ------------------------------------------------------------------------
+
+    def encode_sensor(self, susp_defl_m: float, body_acc_m_s2: float, *,
+                      strict: bool = True) -> bytes:
+        """SensorFrame payload, CRC and counter zero (``strict``: values inside the DBC range)."""
+        try:
+            return self.sensor_msg.encode({"SensorCRC": 0, "SensorCounter": 0,
+                                           "SuspDefl": susp_defl_m, "BodyAcc": body_acc_m_s2},
+                                          strict=strict)
+        except cantools.database.EncodeError as exc:
+            raise ValueError(f"{SENSOR_FRAME}: {exc}") from None
+
+    def send_payload(self, payload: bytes) -> float:
+        """Send 8 bytes as SensorFrame exactly as given; log it; return the wall-clock send time."""
+        stamp = time.time()
+        msg = can.Message(arbitration_id=self.sensor_msg.frame_id, data=payload,
+                          is_extended_id=False, timestamp=stamp, channel=self.iface, is_rx=False)
+        try:
+            self.bus.send(msg)
+        except can.CanError as exc:
+            raise BusError(f"{self.iface}: sending SensorFrame failed: {exc}") from exc
+        self.counts["sent"] += 1
+        self.log_writer.on_message_received(msg)
+        return stamp
+
+    def _take_status(self, msg: can.Message) -> None:
+        self.counts["status_received"] += 1
+        status = self.status_rx.check(msg.data)
+        if not status.accepted:
+            self.counts["e2e_errors"] += 1
+            if status is E2EStatus.WRONG_CRC:
+                return
+        values = self.status_msg.decode(msg.data, decode_choices=False)
+        mode_raw = int(values["EcuMode"])
+        flags = int(values["FaultFlags"])
+        self.last_status = EcuStatusReport(
+            mode=str(self.status_msg.get_signal_by_name("EcuMode").choices.get(mode_raw,
+                                                                               mode_raw)),
+            fault_flags=flags,
+            faults=tuple(name for bit, name in FAULT_BITS.items() if flags >> bit & 1),
+            rejected_frames=int(values["RejectedFrames"]),
+            missed_frames=int(values["MissedFrames"]),
+            overruns=int(values["Overruns"]),
+            counter=int(values["StatusCounter"]),
+            status=status)
+
+    def _take_force(self, msg: can.Message) -> ForceReply | None:
+        self.counts["received"] += 1
+        status = self.force_rx.check(msg.data)
+        if not status.accepted:
+            self.counts["e2e_errors"] += 1
+            return None
+        values = self.force_msg.decode(msg.data, decode_choices=False, scaling=False)
+        raw = int(values["Force"])
+        return ForceReply(force_N=raw * self.force_msg.get_signal_by_name("Force").scale,
+                          force_raw=raw, echo=int(values["SensorCounterEcho"]),
+                          counter=int(values["ForceCounter"]), status=status,
+                          timestamp=msg.timestamp)
+
+    def receive(self, timeout_s: float) -> ForceReply | None:
+        """Wait up to ``timeout_s`` for the next acceptable ForceCmd; EcuStatus frames on the way
+        are checked and kept (:meth:`ecu_status`). None when nothing acceptable came."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                msg = self.bus.recv(remaining)
+            except can.CanError as exc:
+                raise BusError(f"{self.iface}: receiving failed: {exc}") from exc
+            if msg is None:
+                return None
+            msg.is_rx = True  # python-can flags frames from this host as sent (MSG_DONTROUTE)
+            self.log_writer.on_message_received(msg)
+            if msg.is_error_frame or msg.is_remote_frame:
+                continue
+            if msg.arbitration_id == self.status_msg.frame_id:
+                self._take_status(msg)
+            elif msg.arbitration_id == self.force_msg.frame_id:
+                reply = self._take_force(msg)
+                if reply is not None:
+                    return reply
+
+    def exchange(self, payload: bytes, *, timeout_s: float | None = None,
+                 echo: int | None = None) -> tuple[float, ForceReply | None]:
+        """Send ``payload`` and wait for its answer: the first acceptable ForceCmd (with
+        ``SensorCounterEcho == echo`` when given; earlier answers count as ``stale``).
+
+        Returns the send time and the reply (None: ``lost``).
+        """
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        sent_at = self.send_payload(payload)
+        deadline = time.monotonic() + timeout_s
+        while (reply := self.receive(deadline - time.monotonic())) is not None:
+            if echo is None or reply.echo == echo:
+                return sent_at, reply
+            self.counts["stale"] += 1
+        self.counts["lost"] += 1
+        return sent_at, None
+
+    # -- ControllerLink ---------------------------------------------------------------------
+
+    def _wait_for_slot(self) -> float:
+        """Real time: sleep until this step's slot ``t0 + k T``; return the slot's perf time."""
+        now = time.perf_counter()
+        if self._t0 is None:
+            self._t0 = now
+        slot = self._t0 + self._slot * self.period_s
+        self._slot += 1
+        if slot > now:
+            time.sleep(slot - now)
+        elif now - slot > self.period_s:
+            # The bench fell a whole period behind: count it and restart the schedule from now,
+            # so one hiccup does not turn every later step into a late one.
+            self._bench_overruns += 1
+            self._t0 += now - slot
+            slot = now
+        return slot
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        """One control period: send the sensor values, return the force the ECU answers (N).
+
+        A lost answer leaves the previous force applied.
+        """
+        counter = self.sender.counter
+        payload = self.sender.protect(self.encode_sensor(susp_defl_m, body_acc_m_s2))
+        if not self.realtime:
+            _, reply = self.exchange(payload, echo=counter)
+        else:
+            slot = self._wait_for_slot()
+            sent_perf = time.perf_counter()
+            sent_at, reply = self.exchange(payload, echo=counter)
+            self._send_delay.append(sent_perf - slot)
+            if reply is not None:
+                latency = reply.timestamp - sent_at
+                self._latency.append(latency)
+                if (sent_perf - slot) + latency > self.period_s:
+                    self._late += 1
+        if reply is not None:
+            self.force_N = reply.force_N
+        return self.force_N
+
+    def frames(self) -> dict:
+        """Frame accounting: sensor frames ``sent``, ForceCmd ``received``, ``lost`` (no acceptable
+        answer within the timeout), ``e2e_errors`` (received frames failing the E2E check),
+        ``status_received`` (EcuStatus) and ``stale`` (answers to an earlier sensor frame)."""
+        return dict(self.counts)
+
+    def ecu_status(self) -> dict | None:
+        """The last EcuStatus received (mode, faults, counters), or None."""
+        return None if self.last_status is None else self.last_status.as_dict()
+
+    def timing(self) -> dict | None:
+        """Real time: latency (s) mean/std (jitter)/p50/p99/max, send-instant delay p99/max, late
+        force frames and bench overruns. None in lock-step."""
+        if not self.realtime:
+            return None
+        lat = sorted(self._latency)
+        delay = sorted(self._send_delay)
+        out = {"period_s": self.period_s, "steps": self._slot, "answered": len(lat),
+               "late_frames": self._late, "bench_overruns": self._bench_overruns}
+        if lat:
+            out.update(latency_mean_s=statistics.fmean(lat),
+                       latency_jitter_std_s=statistics.pstdev(lat),
+                       latency_p50_s=_percentile(lat, 50), latency_p99_s=_percentile(lat, 99),
+                       latency_max_s=lat[-1])
+        if delay:
+            out.update(send_delay_p99_s=_percentile(delay, 99), send_delay_max_s=delay[-1])
+        return out
+
+    def close(self) -> None:
+        """Stop the log writer and release the socket (once; later calls do nothing)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.log_writer.stop()
+        self.bus.shutdown()
+
+
+def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
+    """A python-can SocketCAN bus on ``iface`` that receives only ForceCmd and EcuStatus."""
+    if iface not in can_interfaces():
+        raise BusError(f"interface {iface}: no such CAN interface here; see resolve_bus()")
+    filters = [{"can_id": db.get_message_by_name(name).frame_id, "can_mask": 0x7FF,
+                "extended": False} for name in (FORCE_CMD, ECU_STATUS)]
+    return can.Bus(interface="socketcan", channel=iface, can_filters=filters,
+                   receive_own_messages=False)
+
+
+@contextmanager
+def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
+                  period_s: float = 0.001, timeout_s: float = 1.0,
+                  binary: Path = DEFAULT_BINARY, ecu_mode: str = "triggered",
+                  ecu_timeout_ms: int | None = None) -> Iterator[FirmwareLink]:
+    """Start the ECU on ``iface``, yield a :class:`FirmwareLink` to it, stop it on exit.
+
+    ``ecu_timeout_ms`` is the ECU's bus-silence watchdog; None means the firmware's default in
+    real time and LOCKSTEP_ECU_TIMEOUT_MS in lock-step, where the bench may pause between frames
+    for as long as it likes without that being a fault.
+
+    ``log_path`` gets every frame (``.log``: candump format; ``.blf``, ``.asc``, ... by suffix);
+    the ECU's own output goes to ``ecu.log`` beside it. On a clean exit the ECU must have exited 0
+    on SIGTERM, else EcuProcessError.
+    """
+    log_path = Path(log_path)
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    db = load_protocol()
+    bus = open_bus(iface, db)  # before the ECU starts: no answer can precede our socket
+    try:
+        writer = can.Logger(str(log_path))
+    except BaseException:
+        bus.shutdown()
+        raise
+    link = FirmwareLink(bus, iface, writer, realtime=realtime, period_s=period_s,
+                        timeout_s=timeout_s, db=db)
+    if ecu_timeout_ms is None and not realtime:
+        ecu_timeout_ms = LOCKSTEP_ECU_TIMEOUT_MS
+    ecu = EcuProcess(iface, log_path=log_path.with_name("ecu.log"), mode=ecu_mode,
+                     timeout_ms=ecu_timeout_ms, binary=binary)
+    try:
+        with ecu:
+            yield link
+    finally:
+        link.close()

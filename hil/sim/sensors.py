@@ -1,0 +1,126 @@
+"""Sensor models for the sensor frame: noise, optional bias, saturation and DBC quantisation.
+
+A reading of the true value ``v`` is::
+
+    raw = clip(round(clip(v + b + n, −FS, +FS) / q), raw_min, raw_max),     reading = raw · q
+
+with noise ``n`` (Gaussian, RMS from the vehicle file), bias ``b``, full scale ``FS`` (vehicle file,
+the sensor saturates there like a real one) and the DBC signal's scale ``q`` and raw range. The
+noise sequence is drawn up front from the seed, so two closed loops can share it exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import cantools
+import numpy as np
+
+from codegen.inputs.vehicle import Sensor, Vehicle
+
+DBC_PATH = Path(__file__).resolve().parents[2] / "firmware" / "protocol" / "suspension.dbc"
+SENSOR_FRAME = "SensorFrame"
+
+
+class SensorError(ValueError):
+    """A sensor that does not fit its DBC signal; the message names the field or signal."""
+
+
+@cache
+def _sensor_frame(dbc_path: Path):
+    try:
+        db = cantools.database.load_file(str(dbc_path))
+    except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
+        raise SensorError(f"{dbc_path}: cannot load CAN database: {exc}") from exc
+    try:
+        return db.get_message_by_name(SENSOR_FRAME)
+    except KeyError:
+        raise SensorError(f"{dbc_path}: no message {SENSOR_FRAME}") from None
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """One sensor: its DBC signal scaling, full scale, noise RMS and bias (SI units)."""
+
+    signal: str
+    scale: float
+    raw_min: int
+    raw_max: int
+    full_scale: float
+    noise_rms: float
+    bias: float = 0.0
+
+    @classmethod
+    def from_vehicle(cls, sensor: Sensor, field: str, bias: float = 0.0,
+                     dbc_path: Path = DBC_PATH) -> SensorModel:
+        """Build from a vehicle-file sensor and its DBC signal.
+
+        ``field`` is the vehicle-file section, used in messages. The full scale must lie within the
+        signal's physical range, and the signal must be an unscaled-offset integer field.
+        """
+        frame = _sensor_frame(Path(dbc_path))
+        try:
+            sig = frame.get_signal_by_name(sensor.dbc_signal)
+        except KeyError:
+            raise SensorError(f"[{field}] dbc_signal: {SENSOR_FRAME} has no signal "
+                              f"{sensor.dbc_signal!r}") from None
+        if sig.offset != 0:
+            raise SensorError(f"{SENSOR_FRAME}.{sig.name}: offset must be 0, got {sig.offset}")
+        if sig.is_signed:
+            raw_min, raw_max = -(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1
+        else:
+            raw_min, raw_max = 0, (1 << sig.length) - 1
+        scale = float(sig.scale)
+        top = raw_max * scale if sig.maximum is None else min(float(sig.maximum), raw_max * scale)
+        if sensor.full_scale > top * (1 + 1e-12):
+            raise SensorError(f"[{field}] full_scale: {sensor.full_scale:g} exceeds the range of "
+                              f"{SENSOR_FRAME}.{sig.name} ({top:g})")
+        if not math.isfinite(bias):
+            raise SensorError(f"[{field}] bias: must be finite, got {bias!r}")
+        return cls(sig.name, scale, raw_min, raw_max, sensor.full_scale, sensor.noise_rms, bias)
+
+    def noise(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """``count`` noise samples n_k ~ N(0, noise_rms²)."""
+        return self.noise_rms * rng.standard_normal(count)
+
+    def raw(self, value: float, noise: float) -> int:
+        """Raw DBC count of a reading: round(clip(v + b + n, ±FS) / q), clipped to the field."""
+        reading = min(max(value + self.bias + noise, -self.full_scale), self.full_scale)
+        return int(min(max(round(reading / self.scale), self.raw_min), self.raw_max))
+
+    def read(self, value: float, noise: float) -> tuple[int, float]:
+        """(raw count, physical reading raw·q) of the true ``value`` with noise sample ``noise``."""
+        count = self.raw(value, noise)
+        return count, count * self.scale
+
+
+@dataclass(frozen=True)
+class SensorSet:
+    """The two sensors of the sensor frame, in the controller's input order [defl, acc]."""
+
+    deflection: SensorModel
+    acceleration: SensorModel
+
+    @classmethod
+    def from_vehicle(cls, vehicle: Vehicle, defl_bias: float = 0.0,
+                     acc_bias: float = 0.0) -> SensorSet:
+        return cls(
+            SensorModel.from_vehicle(vehicle.deflection_sensor, "sensors.suspension_deflection",
+                                     defl_bias),
+            SensorModel.from_vehicle(vehicle.acceleration_sensor, "sensors.body_acceleration",
+                                     acc_bias),
+        )
+
+    def noise(self, count: int, seed: int) -> np.ndarray:
+        """(count, 2) noise samples for [defl, acc], repeatable for ``seed``."""
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5E45]))
+        return np.column_stack([self.deflection.noise(count, rng),
+                                self.acceleration.noise(count, rng)])
+
+    def describe(self) -> dict:
+        return {s.signal: {"scale": s.scale, "full_scale": s.full_scale,
+                           "noise_rms": s.noise_rms, "bias": s.bias}
+                for s in (self.deflection, self.acceleration)}
