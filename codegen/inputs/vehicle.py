@@ -71,10 +71,34 @@ DESIGN_FIELDS: tuple[Field, ...] = (
     Field("design", "search_min_step_decades", 0.0, 1.0, default=0.25),
     Field("design", "max_evaluations", 64.0, 10000.0, low_inclusive=True, default=200.0),
 )
+# [uncertainty]: the box of cars the controller must serve (docs/design.md, robustness). Absent:
+# the nominal car only. Tolerances are +- fractions of the nominal value.
+UNCERTAINTY_FIELDS: tuple[Field, ...] = (
+    Field("uncertainty", "spring_rate_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
+    Field("uncertainty", "damping_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
+    Field("uncertainty", "tire_stiffness_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
+    Field("uncertainty", "unsprung_mass_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
+    Field("uncertainty", "interior_points", 0.0, 1000.0, low_inclusive=True, default=0.0),
+)
+# [actuator]: what sits between the commanded and the applied force. Absent: ideal and immediate.
+ACTUATOR_FIELDS: tuple[Field, ...] = (
+    Field("actuator", "bandwidth_hz", 0.0, 1e5, default=math.inf),
+    Field("actuator", "delay_samples", 0.0, 100.0, low_inclusive=True, default=0.0),
+    Field("actuator", "force_rate_limit_N_per_s", 0.0, 1e9, default=math.inf),
+)
+# [requirements]: what every design must meet on every car of the box.
+REQUIREMENT_FIELDS: tuple[Field, ...] = (
+    Field("requirements", "disk_margin", 0.0, 1.0, default=0.5),
+    Field("requirements", "extra_delay_samples", 0.0, 100.0, low_inclusive=True, default=2.0),
+)
+SPRING_LAWS = ("coil", "air")
+STATIC_STIFFNESS = ("passive", "levelling")
 DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
-LIST_FIELDS = {("design", "gamma_backoffs")}
+LIST_FIELDS = {("design", "gamma_backoffs"), ("uncertainty", "sprung_mass_kg")}
 STRING_FIELDS: dict[tuple[str, str], str | None] = {
     ("road", "design_class"): None,
+    ("uncertainty", "spring_law"): "coil",
+    ("requirements", "static_stiffness"): "passive",
     ("sensors.suspension_deflection", "dbc_signal"): "SuspDefl",
     ("sensors.body_acceleration", "dbc_signal"): "BodyAcc",
 }
@@ -87,6 +111,49 @@ class Sensor:
     dbc_signal: str
     full_scale: float
     noise_rms: float
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The box of cars: sprung mass range (payload), spring law and +- tolerances (fractions).
+
+    ``spring_law`` "coil": the spring rate does not depend on the load; "air": the rate scales with
+    the sprung mass (constant body frequency): ks = ks_nominal ms / ms_nominal, then the tolerance.
+    ``interior_points``: seeded random points inside the box checked besides its vertices.
+    """
+
+    sprung_mass_range: tuple[float, float]
+    spring_law: str = "coil"
+    spring_rate: float = 0.0
+    damping: float = 0.0
+    tire_stiffness: float = 0.0
+    unsprung_mass: float = 0.0
+    interior_points: int = 0
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """First-order lag (``bandwidth_hz``, inf: none), transport delay in firmware samples (CAN plus
+    compute, on top of the one-sample hold every design models) and force-rate limit (inf: none)."""
+
+    bandwidth_hz: float = math.inf
+    delay_samples: int = 0
+    force_rate_limit: float = math.inf
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What every design must meet on every car of the box.
+
+    ``disk_margin``: min over frequency of |1 + L| at the plant input (0.5: gain 0.67 ... 2 and
+    phase +-29 deg at once); ``extra_delay_samples``: delay tolerated beyond the modelled one;
+    ``static_stiffness`` "passive": the sag under the largest payload is no worse than passive,
+    "levelling": ride-height levelling brings it to zero.
+    """
+
+    disk_margin: float = 0.5
+    extra_delay_samples: int = 2
+    static_stiffness: str = "passive"
 
 
 @dataclass(frozen=True)
@@ -115,6 +182,9 @@ class Vehicle:
     deflection_sensor: Sensor
     acceleration_sensor: Sensor
     design: dict[str, Any] = field(default_factory=dict)  # validated [design], defaults filled
+    uncertainty: Uncertainty | None = None  # None: the nominal car only
+    actuator: Actuator = field(default_factory=Actuator)
+    requirements: Requirements = field(default_factory=Requirements)
 
     @property
     def dt(self) -> float:
@@ -178,7 +248,7 @@ def _string(path: Path, doc: dict[str, Any], section: str, key: str, default: st
 def _check_unknown_keys(path: Path, doc: dict[str, Any]) -> None:
     """Reject keys the schema does not know, so a typo never silently falls back to a default."""
     known: dict[str, set[str]] = {}
-    for spec in NUMERIC_FIELDS + DESIGN_FIELDS:
+    for spec in NUMERIC_FIELDS + DESIGN_FIELDS + SECTION_FIELDS:
         known.setdefault(spec.section, set()).add(spec.key)
     for section, key in (*STRING_FIELDS, *LIST_FIELDS):
         known.setdefault(section, set()).add(key)
@@ -230,6 +300,60 @@ def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
         raise _fail(path, where, "must be strictly increasing", backoffs)
     out["gamma_backoffs"] = [float(b) for b in backoffs]
     return out
+
+
+SECTION_FIELDS = UNCERTAINTY_FIELDS + ACTUATOR_FIELDS + REQUIREMENT_FIELDS
+
+
+def _integer(path: Path, where: str, value: float) -> int:
+    if not value.is_integer():
+        raise _fail(path, where, "must be an integer", value)
+    return int(value)
+
+
+def _uncertainty(path: Path, doc: dict[str, Any], ms: float, mu: float) -> Uncertainty | None:
+    """Validated [uncertainty]; None when the section is absent."""
+    table = _lookup(doc, "uncertainty")
+    if table is None:
+        return None
+    num = {f.key: _number(path, doc, f) for f in UNCERTAINTY_FIELDS}
+    where = "[uncertainty] sprung_mass_kg"
+    rng = table.get("sprung_mass_kg", [ms, ms])
+    if (not isinstance(rng, list) or len(rng) != 2
+            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in rng)):
+        raise _fail(path, where, "must be [lightest, heaviest] in kg", rng)
+    lo, hi = (float(v) for v in rng)
+    if not (math.isfinite(lo) and math.isfinite(hi) and mu < lo <= ms <= hi <= 1e5):
+        raise _fail(path, where, f"must satisfy unsprung_mass_kg < lightest <= sprung_mass_kg "
+                    f"= {ms:g} <= heaviest", rng)
+    law = _string(path, doc, "uncertainty", "spring_law", "coil")
+    if law not in SPRING_LAWS:
+        raise _fail(path, "[uncertainty] spring_law", f"must be one of {list(SPRING_LAWS)}", law)
+    if mu * (1 + num["unsprung_mass_tolerance"]) >= lo:
+        raise _fail(path, "[uncertainty] unsprung_mass_tolerance",
+                    "the heaviest wheel must stay below the lightest body",
+                    num["unsprung_mass_tolerance"])
+    return Uncertainty((lo, hi), law, num["spring_rate_tolerance"], num["damping_tolerance"],
+                       num["tire_stiffness_tolerance"], num["unsprung_mass_tolerance"],
+                       _integer(path, "[uncertainty] interior_points", num["interior_points"]))
+
+
+def _actuator(path: Path, doc: dict[str, Any]) -> Actuator:
+    num = {f.key: _number(path, doc, f) for f in ACTUATOR_FIELDS}
+    return Actuator(num["bandwidth_hz"],
+                    _integer(path, "[actuator] delay_samples", num["delay_samples"]),
+                    num["force_rate_limit_N_per_s"])
+
+
+def _requirements(path: Path, doc: dict[str, Any]) -> Requirements:
+    num = {f.key: _number(path, doc, f) for f in REQUIREMENT_FIELDS}
+    static = _string(path, doc, "requirements", "static_stiffness", "passive")
+    if static not in STATIC_STIFFNESS:
+        raise _fail(path, "[requirements] static_stiffness",
+                    f"must be one of {list(STATIC_STIFFNESS)}", static)
+    return Requirements(num["disk_margin"],
+                        _integer(path, "[requirements] extra_delay_samples",
+                                 num["extra_delay_samples"]), static)
 
 
 def parse_vehicle(text: str, path: Path) -> Vehicle:
@@ -288,6 +412,9 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
                                    num[("sensors.body_acceleration", "full_scale_m_per_s2")],
                                    num[("sensors.body_acceleration", "noise_rms_m_per_s2")]),
         design=_design(path, doc),
+        uncertainty=_uncertainty(path, doc, ms, mu),
+        actuator=_actuator(path, doc),
+        requirements=_requirements(path, doc),
     )
 
 

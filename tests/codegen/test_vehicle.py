@@ -156,3 +156,77 @@ def test_missing_file_is_named(tmp_path):
 def test_message_carries_the_offending_value():
     message = _rejects(_with("vehicle", "sprung_mass_kg", "-3"), "got -3.0")
     assert message.startswith("test.toml: [vehicle] sprung_mass_kg: must be > 0")
+
+
+# ---- [uncertainty], [actuator], [requirements] ------------------------------------------------
+
+def test_paper_box_actuator_and_requirements():
+    v = load_vehicle()
+    assert v.uncertainty.sprung_mass_range == (180.0, 420.0)
+    assert (v.uncertainty.spring_law, v.uncertainty.spring_rate) == ("coil", 0.10)
+    assert (v.actuator.bandwidth_hz, v.actuator.delay_samples) == (20.0, 2)
+    assert v.actuator.force_rate_limit == float("inf")
+    assert (v.requirements.disk_margin, v.requirements.extra_delay_samples,
+            v.requirements.static_stiffness) == (0.5, 2, "passive")
+
+
+def test_sections_are_optional_with_stated_defaults():
+    text = PAPER
+    for section in ("uncertainty", "actuator", "requirements"):
+        lines = text.splitlines()
+        start = lines.index(f"[{section}]")
+        end = next(i for i in range(start + 1, len(lines)) if lines[i].startswith("["))
+        text = "\n".join(lines[:start] + lines[end:]) + "\n"
+    v = parse_vehicle(text, NAME)
+    assert v.uncertainty is None
+    assert v.actuator.bandwidth_hz == float("inf") and v.actuator.delay_samples == 0
+    assert v.requirements.disk_margin == 0.5 and v.requirements.extra_delay_samples == 2
+
+
+@pytest.mark.parametrize("section,key,value,fragments", [
+    ("uncertainty", "sprung_mass_kg", "[400.0, 200.0]", ("[uncertainty] sprung_mass_kg",)),
+    ("uncertainty", "sprung_mass_kg", "[310.0, 420.0]", ("[uncertainty] sprung_mass_kg",)),
+    ("uncertainty", "sprung_mass_kg", "[50.0, 420.0]", ("[uncertainty] sprung_mass_kg",)),
+    ("uncertainty", "sprung_mass_kg", "300.0", ("[uncertainty] sprung_mass_kg", "lightest")),
+    ("uncertainty", "sprung_mass_kg", '["a", 2]', ("[uncertainty] sprung_mass_kg",)),
+    ("uncertainty", "spring_law", '"leaf"', ("[uncertainty] spring_law", "coil")),
+    ("uncertainty", "spring_rate_tolerance", "-0.1", ("[uncertainty] spring_rate_tolerance",)),
+    ("uncertainty", "damping_tolerance", "1.5", ("[uncertainty] damping_tolerance",)),
+    ("uncertainty", "interior_points", "2.5", ("[uncertainty] interior_points", "integer")),
+    ("uncertainty", "stiffness_scale", "1.0", ("[uncertainty] stiffness_scale", "known field")),
+    ("actuator", "bandwidth_hz", "0.0", ("[actuator] bandwidth_hz",)),
+    ("actuator", "delay_samples", "1.5", ("[actuator] delay_samples", "integer")),
+    ("actuator", "force_rate_limit_N_per_s", "-5.0", ("[actuator] force_rate_limit_N_per_s",)),
+    ("requirements", "disk_margin", "1.5", ("[requirements] disk_margin",)),
+    ("requirements", "extra_delay_samples", "-1", ("[requirements] extra_delay_samples",)),
+    ("requirements", "static_stiffness", '"stiff"', ("[requirements] static_stiffness",)),
+])
+def test_box_actuator_requirement_errors_name_the_field(section, key, value, fragments):
+    _rejects(_with(section, key, value), *fragments)
+
+
+def test_box_vertices_and_interior_points():
+    from codegen.model.variants import box, interior, variant, vertices
+
+    v = load_vehicle()
+    corners = vertices(v)
+    assert len(corners) == 32  # mass, spring, damping, tyre, unsprung: every interval is open
+    assert {c.ms for c in corners} == {180.0, 420.0}
+    assert {round(c.ks / v.ks, 12) for c in corners} == {0.9, 1.1}
+    assert {round(c.kt / v.kt, 12) for c in corners} == {0.85, 1.15}
+    inner = interior(v)
+    assert len(inner) == 16 and inner == interior(v)  # seeded
+    assert all(180 <= c.ms <= 420 and 0.9 * v.ks <= c.ks <= 1.1 * v.ks for c in inner)
+    assert len(box(v)) == 1 + 32 + 16
+    heavy = variant(v, 420.0).vehicle(v)
+    assert heavy.ms == 420.0 and heavy.f_max == v.f_max and heavy.ks == v.ks
+
+
+def test_air_spring_keeps_the_body_frequency():
+    from codegen.model.variants import variant
+
+    v = parse_vehicle(_with("uncertainty", "spring_law", '"air"'), NAME)
+    heavy, light = variant(v, 420.0), variant(v, 180.0)
+    assert heavy.ks / heavy.ms == pytest.approx(v.ks / v.ms)
+    assert light.ks / light.ms == pytest.approx(v.ks / v.ms)
+    assert variant(v, 420.0, spring=1.0).ks == pytest.approx(v.ks * 1.4 * 1.1)
