@@ -49,7 +49,7 @@ demo: system-deps $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP)
-	$(VENV)/bin/ruff check codegen hil bench tests firmware/ports/cortex-m4
+	$(VENV)/bin/ruff check codegen hil bench tests
 
 test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"

@@ -9,7 +9,7 @@ FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -f
 # |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
 # tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
 FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
-FW_FLOAT_BOUND_N ?= $$($(PY) tests/firmware/float_bound.py $(FW_SUMMARY_JSON))
+FW_FLOAT_BOUND_N ?= $$($(PY) -m tests.firmware.float_bound $(FW_SUMMARY_JSON))
 FW_GOLDEN_CSVS = $(BUILD)/codegen/golden/*.csv
 
 FW_CORE_SRC  := $(addprefix firmware/core/,fixedpoint.c controller.c e2e.c supervisor.c ecu.c)
@@ -79,7 +79,7 @@ test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-te
 	FW_ECU=$(FW_OUT)/suspension-ecu $(PY) -m pytest -q tests/firmware
 	FW_ECU=$(FW_OUT)/tests/suspension-ecu-san $(PY) -m pytest -q tests/firmware/test_ecu_cli.py
 
-FW_BENCH_SRC := $(addprefix tests/firmware/,bench_main.c mock_hal.c frames.c)
+FW_BENCH_SRC := bench/firmware/fw_bench.c $(addprefix tests/firmware/,mock_hal.c frames.c)
 $(FW_OUT)/bench/fw-bench: $(FW_ALL_GEN) $(FW_BENCH_SRC) $(FW_TEST_HDR) $(FW_CORE_SRC) $(FW_CORE_HDR)
 	$(call fw_link,$@,-O2 -g $(FW_TEST_FLAGS),$(FW_BENCH_SRC) $(FW_CORE_SRC) $(FW_GEN_SRC) \
 	    $(FW_CODEC_SRC))
@@ -102,7 +102,7 @@ bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests $(FW_STACK_DIR
 	    $(FW_GOLDEN_CSVS) > $(FW_OUT)/bench/tests.log
 	valgrind --tool=callgrind --callgrind-out-file=$(FW_OUT)/bench/callgrind.out \
 	    $(FW_OUT)/bench/fw-bench $(FW_OUT)/bench/meta.json 2> $(FW_OUT)/bench/valgrind.log
-	$(PY) tests/firmware/bench_report.py --callgrind $(FW_OUT)/bench/callgrind.out \
+	$(PY) -m bench.firmware --callgrind $(FW_OUT)/bench/callgrind.out \
 	    --meta $(FW_OUT)/bench/meta.json --golden $(FW_OUT)/golden.json \
 	    --callgraph $(FW_STACK_DIR)/*.ci --out $(BUILD)/bench/firmware.json
 

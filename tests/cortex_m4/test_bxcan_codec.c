@@ -1,4 +1,4 @@
-/* Host tests of the register-free half of the bxCAN driver (firmware/ports/cortex-m4/
+/* Host tests of the register-free half of the bxCAN driver (firmware/ports/cortex-m4/stm32f407/
  * bxcan_codec.c): bit timing against RM0090's formula and hand-computed BTR values, and the
  * mailbox word layout on plain memory. Ends with "N passed, N failed"; exit status 1 on failure. */
 #include <stdio.h>

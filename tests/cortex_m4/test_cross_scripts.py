@@ -1,4 +1,4 @@
-"""Tests of the Cortex-M4 cross-test and bench scripts (firmware/ports/cortex-m4/*.py): the output
+"""Tests of the Cortex-M4 cross-test and bench scripts (tests/cortex_m4/*.py): the output
 comparison must catch any difference, the trace counter must attribute instructions exactly, and
 QEMU command lines must refuse arguments the target cannot split."""
 
@@ -7,16 +7,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-PORT = Path(__file__).resolve().parents[2] / "firmware" / "ports" / "cortex-m4"
-sys.path.insert(0, str(PORT))
-
-import bench_cross  # noqa: E402
-import cross_test  # noqa: E402
-import qemu_run  # noqa: E402
+from tests.cortex_m4 import bench_cross, cross_test, qemu_run
 
 HOST = "# a.csv\n0 10 T 200#aa P 200#aa\n1 11 T 200#bb P 200#bb\n# b.csv\n0 -5 T P\n"
 

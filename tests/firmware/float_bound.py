@@ -1,9 +1,9 @@
 """Print the proven |fixed − float| force bound (N) from codegen's summary.json.
 
-``python tests/firmware/float_bound.py build/codegen/summary.json`` prints
+``python -m tests.firmware.float_bound build/codegen/summary.json`` prints
 ``error_bound_N.total``: the rounding plus coefficient error that :mod:`codegen.implement.quantize`
-proves
-for the firmware tables, which the C golden-vector test then holds the C to. Exit 1 with a message
+proves for
+the firmware tables, which the C golden-vector test then holds the C to. Exit 1 with a message
 naming the file and key when it is missing or not a positive finite number.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 def main(argv: list[str]) -> int:
     if len(argv) != 1:
-        print("usage: float_bound.py SUMMARY.json", file=sys.stderr)
+        print("usage: python -m tests.firmware.float_bound SUMMARY.json", file=sys.stderr)
         return 2
     path = Path(argv[0])
     try:

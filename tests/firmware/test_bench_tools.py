@@ -2,31 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-bench_report = _load("bench_report")
-float_bound = _load("float_bound")
+from bench import firmware as bench_report
+from tests.firmware import float_bound
 
 # Two call sites of ctrl_step (one from main, one from ecu_on_frame), compressed names reused.
 PROFILE = """\
 version: 1
 creator: callgrind-3.19.0
 events: Ir
-fl=(1) bench_main.c
+fl=(1) fw_bench.c
 fn=(1) main
 0 10
 cfl=(2) controller.c

@@ -2,11 +2,15 @@
 #   cross        build/cortex-m4/suspension-ecu.elf for the STM32F407 and its size
 #   cross-test   both mode images integer-only; on QEMU mps2-an386: startup/SysTick checks, the
 #                tests/firmware unit tests, the golden sequences compared with the host build
+#                (harnesses and tools in tests/cortex_m4/)
 #   bench-cross  flash/RAM/stack and instructions per control step into build/bench/cortex-m4.json
 # Options: M4_RUN_MODE=triggered|periodic, M4_CAN_BITRATE=1000000|500000|... (bit/s)
 .PHONY: cross cross-test bench-cross m4-toolchain m4-qemu m4-generated
 
 M4_DIR      := firmware/ports/cortex-m4
+M4_BOARD    := $(M4_DIR)/stm32f407
+# QEMU harnesses, the target's test main, the mps2-an386 memory map and the Python tools.
+M4_TEST_DIR := tests/cortex_m4
 M4_BUILD    := $(BUILD)/cortex-m4
 M4_CORE_DIR ?= firmware/core
 M4_GEN_DIR  ?= $(FW_GEN_DIR)
@@ -23,11 +27,13 @@ M4_HOST_CC ?= $(FW_CC)
 
 M4_WARN   := -std=c99 -Wall -Wextra -Wconversion -Werror
 M4_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-M4_CFLAGS := $(M4_ARCH) -Os $(M4_WARN) -ffunction-sections -fdata-sections -g -MMD -MP \
-             -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
+M4_INC    := -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -I$(M4_BOARD)
+# Only objects compiled from tests/ see the test helpers: the ECU image includes nothing of them.
+M4_TEST_INC := -I$(M4_TEST_DIR) -Itests/firmware
+M4_CFLAGS := $(M4_ARCH) -Os $(M4_WARN) -ffunction-sections -fdata-sections -g -MMD -MP $(M4_INC)
 M4_LDFLAGS := $(M4_ARCH) -nostartfiles --specs=nano.specs -Wl,--gc-sections -L$(M4_DIR)
 M4_HOST_CFLAGS := -O2 -g $(M4_WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
-                  -MMD -MP -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
+                  -MMD -MP $(M4_INC) $(M4_TEST_INC)
 
 ifneq ($(shell printf '%s' '$(M4_CAN_BITRATE)' | grep -xE '[1-9][0-9]*'),$(M4_CAN_BITRATE))
 $(error M4_CAN_BITRATE must be a bit rate in bit/s (digits only), not '$(M4_CAN_BITRATE)')
@@ -41,30 +47,33 @@ endif
 M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(M4_GEN_DIR)/controller_tables.c \
                $(M4_GEN_DIR)/suspension.c
 M4_CORE_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CORE_SRC))
-# main_stm32f407.c is compiled once per run mode (obj/mode-<mode>/); the rest is shared.
-M4_ECU_SRC  := startup.c stm32f407_vectors.c clock_stm32f407.c systick.c tim2_clock.c bxcan.c \
-               bxcan_codec.c hal_stm32f407.c
-M4_ECU_OBJ  := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_ECU_SRC))
+# The board's main.c is compiled once per run mode (obj/mode-<mode>/); the rest is shared.
+M4_ECU_SRC  := $(addprefix $(M4_DIR)/,startup.c systick.c) \
+               $(addprefix $(M4_BOARD)/,vectors.c clock.c tim2_clock.c bxcan.c bxcan_codec.c hal.c)
+M4_ECU_OBJ  := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_ECU_SRC))
 M4_MODES    := triggered periodic
-M4_MAIN_OBJ := $(M4_MODES:%=$(M4_BUILD)/obj/mode-%/main_stm32f407.o)
-# The harness drives the ECU through the host tests' mock HAL and frame helpers (B1's, portable).
+M4_MAIN_OBJ := $(M4_MODES:%=$(M4_BUILD)/obj/mode-%/main.o)
+# The harness drives the ECU through the host tests' mock HAL and frame helpers (portable C).
 M4_MOCK_SRC := tests/firmware/mock_hal.c tests/firmware/frames.c
-M4_QEMU_SRC := startup.c semihosting.c cross_io_semihosting.c cross_harness.c
-M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_QEMU_SRC)) \
-               $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_MOCK_SRC))
-# B1's unit-test runner and suites (firmware.mk's FW_TEST_SRC) on the target; their fixed-point
-# suite needs __int128 (see unit_tests_target.c). Full newlib (nano's printf lacks %lld).
+M4_SH_SRC   := $(M4_DIR)/startup.c $(M4_TEST_DIR)/semihosting.c
+M4_QEMU_SRC := $(M4_SH_SRC) $(addprefix $(M4_TEST_DIR)/,cross_io_semihosting.c cross_harness.c) \
+               $(M4_MOCK_SRC)
+M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_QEMU_SRC))
+# The host unit-test runner and suites (firmware.mk's FW_TEST_SRC) on the target; their
+# fixed-point suite needs __int128 (see unit_tests_target.c). Full newlib (nano's printf lacks
+# %lld).
 M4_UT_SUITES := $(filter-out tests/firmware/test_fixedpoint.c tests/firmware/test_main.c, \
                               $(FW_TEST_SRC))
 M4_UT_OBJ   := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_UT_SUITES)) $(M4_BUILD)/obj/ut/test_main.o \
-               $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,startup.c semihosting.c unit_tests_target.c)
-M4_CHECK_SRC := startup.c semihosting.c systick.c target_checks.c
-M4_CHECK_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/$(M4_DIR)/%.o,$(M4_CHECK_SRC))
+               $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_SH_SRC) $(M4_TEST_DIR)/unit_tests_target.c)
+M4_CHECK_SRC := $(M4_SH_SRC) $(M4_DIR)/systick.c $(M4_TEST_DIR)/target_checks.c
+M4_CHECK_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CHECK_SRC))
 M4_HOST_SRC := $(M4_CORE_SRC) $(M4_MOCK_SRC) \
-               $(addprefix $(M4_DIR)/,cross_io_posix.c cross_harness.c)
+               $(addprefix $(M4_TEST_DIR)/,cross_io_posix.c cross_harness.c)
 M4_HOST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_HOST_SRC))
-M4_TEST_SRC := tests/cortex_m4/test_bxcan_codec.c $(M4_DIR)/bxcan_codec.c
+M4_TEST_SRC := $(M4_TEST_DIR)/test_bxcan_codec.c $(M4_BOARD)/bxcan_codec.c
 M4_TEST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_TEST_SRC))
+M4_QEMU_LD  := $(M4_TEST_DIR)/mps2_an386.ld
 
 M4_ECU_ELF   := $(M4_BUILD)/suspension-ecu.elf
 M4_MODE_ELFS := $(M4_MODES:%=$(M4_BUILD)/suspension-ecu-%.elf)
@@ -89,7 +98,7 @@ m4-qemu:
 
 $(M4_BUILD)/obj/%.o: %.c | m4-toolchain m4-generated
 	@mkdir -p $(@D)
-	$(ARM_CC) $(M4_CFLAGS) -c $< -o $@
+	$(ARM_CC) $(M4_CFLAGS) $(if $(filter tests/%,$<),$(M4_TEST_INC)) -c $< -o $@
 
 # The options are baked into main and into which image suspension-ecu.elf is: the stamp's name
 # changes with them, so both are redone.
@@ -99,8 +108,7 @@ $(M4_OPTIONS_STAMP):
 	@rm -f $(M4_BUILD)/ecu-options.*
 	@touch $@
 
-$(M4_BUILD)/obj/mode-%/main_stm32f407.o: $(M4_DIR)/main_stm32f407.c $(M4_OPTIONS_STAMP) \
-                                          | m4-toolchain m4-generated
+$(M4_BUILD)/obj/mode-%/main.o: $(M4_BOARD)/main.c $(M4_OPTIONS_STAMP) | m4-toolchain m4-generated
 	@mkdir -p $(@D)
 	$(ARM_CC) $(M4_CFLAGS) -DECU_RUN_PERIODIC=$(if $(filter periodic,$*),1,0) \
 	  -DECU_CAN_BITRATE=$(M4_CAN_BITRATE)u -c $< -o $@
@@ -109,29 +117,29 @@ $(M4_BUILD)/host-obj/%.o: %.c | m4-generated
 	@mkdir -p $(@D)
 	$(M4_HOST_CC) $(M4_HOST_CFLAGS) -c $< -o $@
 
-$(M4_BUILD)/suspension-ecu-%.elf: $(M4_ECU_OBJ) $(M4_BUILD)/obj/mode-%/main_stm32f407.o \
-                                   $(M4_CORE_OBJ) $(M4_DIR)/stm32f407.ld $(M4_DIR)/sections.ld
-	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/stm32f407.ld -Wl,-Map=$(@:.elf=.map) \
+$(M4_BUILD)/suspension-ecu-%.elf: $(M4_ECU_OBJ) $(M4_BUILD)/obj/mode-%/main.o $(M4_CORE_OBJ) \
+                                   $(M4_BOARD)/stm32f407.ld $(M4_DIR)/sections.ld
+	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_BOARD)/stm32f407.ld -Wl,-Map=$(@:.elf=.map) \
 	  $(filter %.o,$^) -o $@
 
 # The image of the chosen mode under the name docs/architecture.md gives.
 $(M4_ECU_ELF): $(M4_BUILD)/suspension-ecu-$(M4_RUN_MODE).elf $(M4_OPTIONS_STAMP)
 	cp $< $@
 
-$(M4_QEMU_ELF): $(M4_QEMU_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
-	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/mps2_an386.ld -Wl,-Map=$(@:.elf=.map) \
+$(M4_QEMU_ELF): $(M4_QEMU_OBJ) $(M4_CORE_OBJ) $(M4_QEMU_LD) $(M4_DIR)/sections.ld
+	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_QEMU_LD) -Wl,-Map=$(@:.elf=.map) \
 	  $(M4_QEMU_OBJ) $(M4_CORE_OBJ) -o $@
 
-$(M4_CHECK_ELF): $(M4_CHECK_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
-	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_DIR)/mps2_an386.ld $(M4_CHECK_OBJ) -o $@
+$(M4_CHECK_ELF): $(M4_CHECK_OBJ) $(M4_QEMU_LD) $(M4_DIR)/sections.ld
+	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_QEMU_LD) $(M4_CHECK_OBJ) -o $@
 
 $(M4_BUILD)/obj/ut/test_main.o: tests/firmware/test_main.c | m4-toolchain m4-generated
 	@mkdir -p $(@D)
-	$(ARM_CC) $(M4_CFLAGS) -Dmain=fw_tests_main -c $< -o $@
+	$(ARM_CC) $(M4_CFLAGS) $(M4_TEST_INC) -Dmain=fw_tests_main -c $< -o $@
 
-$(M4_UT_ELF): $(M4_UT_OBJ) $(M4_CORE_OBJ) $(M4_DIR)/mps2_an386.ld $(M4_DIR)/sections.ld
+$(M4_UT_ELF): $(M4_UT_OBJ) $(M4_CORE_OBJ) $(M4_QEMU_LD) $(M4_DIR)/sections.ld
 	$(ARM_CC) $(M4_ARCH) -nostartfiles --specs=rdimon.specs -Wl,--gc-sections -L$(M4_DIR) \
-	  -T$(M4_DIR)/mps2_an386.ld $(M4_UT_OBJ) $(M4_CORE_OBJ) -o $@
+	  -T$(M4_QEMU_LD) $(M4_UT_OBJ) $(M4_CORE_OBJ) -o $@
 
 $(M4_HOST_EXE): $(M4_HOST_OBJ)
 	$(M4_HOST_CC) $(M4_HOST_CFLAGS) $^ -o $@
@@ -149,14 +157,14 @@ cross-test: golden design-json $(M4_MODE_ELFS) $(M4_QEMU_ELF) $(M4_CHECK_ELF) $(
 	$(M4_TEST_EXE)
 	M4_HOST_HARNESS=$(M4_HOST_EXE) M4_TARGET_HARNESS=$(M4_QEMU_ELF) $(PY) -m pytest -q tests/cortex_m4
 	bound=$(FW_FLOAT_BOUND_N) && \
-	$(PY) $(M4_DIR)/cross_test.py --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
+	$(PY) -m tests.cortex_m4.cross_test --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
 	  --target-checks $(M4_CHECK_ELF) $(M4_MODE_ELFS:%=--integer-only %) \
 	  --unit-tests $(M4_UT_ELF) --float-bound-N $$bound \
 	  --target $(M4_QEMU_ELF) --host $(M4_HOST_EXE) --out $(M4_BUILD)/cross-test \
 	  --golden-dir $(M4_GOLDEN_DIR)
 
 bench-cross: golden $(M4_ECU_ELF) $(M4_QEMU_ELF) | m4-qemu
-	$(PY) $(M4_DIR)/bench_cross.py --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
+	$(PY) -m tests.cortex_m4.bench_cross --qemu $(QEMU_ARM) --timeout $(M4_QEMU_TIMEOUT_S) \
 	  --ecu $(M4_ECU_ELF) --target $(M4_QEMU_ELF) --out $(BUILD)/bench/cortex-m4.json \
 	  --work $(M4_BUILD)/bench --golden-dir $(M4_GOLDEN_DIR)
 

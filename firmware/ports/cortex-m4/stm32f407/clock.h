@@ -1,7 +1,7 @@
 /* Clock tree of the ECU image: HSE 8 MHz crystal (STM32F4-Discovery) -> PLL -> SYSCLK 168 MHz;
  * AHB 168 MHz, APB1 42 MHz (bxCAN; its timers, TIM2, at 84 MHz), APB2 84 MHz. */
-#ifndef CLOCK_STM32F407_H
-#define CLOCK_STM32F407_H
+#ifndef STM32F407_CLOCK_H
+#define STM32F407_CLOCK_H
 
 #include <stdbool.h>
 

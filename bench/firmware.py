@@ -1,4 +1,6 @@
-"""build/bench/firmware.json from a callgrind profile and GCC call graphs (``make bench-firmware``).
+"""``python -m bench.firmware``: build/bench/firmware.json from callgrind and GCC call graphs.
+
+Run by ``make bench-firmware`` on ``fw-bench`` (bench/firmware/fw_bench.c).
 
 Instructions per call of a function f are its inclusive cost summed over every call site,
 divided by the number of calls::
@@ -24,6 +26,8 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+
+from codegen.files import write_json
 
 FUNCTIONS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick")
 STACK_ROOTS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick", "ecu_on_idle")
@@ -125,7 +129,8 @@ def tool_version(cmd: list[str]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m bench.firmware",
+                                description=__doc__.splitlines()[0])
     p.add_argument("--callgrind", type=Path, required=True, help="callgrind.out file of fw-bench")
     p.add_argument("--meta", type=Path, required=True, help="JSON fw-bench wrote")
     p.add_argument("--golden", type=Path, required=True, help="golden.json of fw-tests")
@@ -140,11 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         frames, edges = call_graph([path.read_text() for path in args.callgraph])
         stacks = {root: worst_stack(root, frames, edges) for root in STACK_ROOTS}
     except (OSError, ValueError) as exc:
-        print(f"bench_report: {exc}", file=sys.stderr)
+        print(f"bench.firmware: {exc}", file=sys.stderr)
         return 1
     missing = [f for f in FUNCTIONS if f not in costs or costs[f][0] == 0]
     if missing:
-        print(f"bench_report: no calls of {', '.join(missing)} in {args.callgrind} "
+        print(f"bench.firmware: no calls of {', '.join(missing)} in {args.callgrind} "
               "(inlined or not run?)", file=sys.stderr)
         return 1
     per_call = {f: round(costs[f][1] / costs[f][0], 1) for f in FUNCTIONS}
@@ -165,10 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         "tools": {"valgrind": tool_version(["valgrind", "--version"]),
                   "cc": tool_version(["gcc", "--version"])},
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(args.out)
+    write_json(args.out, report, indent=2)
     print(f"{args.out}: " + ", ".join(f"{f} {v:.0f} instructions" for f, v in per_call.items())
           + "; stack " + ", ".join(f"{r} {b} B" for r, (b, _) in stacks.items()))
     return 0

@@ -1,4 +1,4 @@
-/* The host unit tests of the core (tests/firmware/, B1's runner and suites) on the emulated
+/* The host unit tests of the core (tests/firmware/: the runner and its suites) on the emulated
  * Cortex-M4: the same sources, cross-compiled, with newlib's stdio over semihosting (librdimon),
  * so every suite also checks the core as the target compiler builds it. test_main.c is compiled
  * with main renamed to fw_tests_main; this file supplies the target's main around it. */

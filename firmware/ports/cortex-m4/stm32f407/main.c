@@ -7,7 +7,7 @@
 #include <stdint.h>
 
 #include "bxcan.h"
-#include "clock_stm32f407.h"
+#include "clock.h"
 #include "controller_tables.h"
 #include "cortex_m4.h"
 #include "ecu.h"

@@ -1,8 +1,8 @@
 """The cross-test: the control core on an emulated Cortex-M4 against its host build, bit for bit.
 
-usage: cross_test.py --qemu QEMU --timeout S --target ELF --host EXE --out DIR --golden-dir DIR
-                     [--integer-only ELF]... [--target-checks ELF]
-                     [--unit-tests ELF --float-bound-N B]
+usage: python -m tests.cortex_m4.cross_test --qemu QEMU --timeout S --target ELF --host EXE
+           --out DIR --golden-dir DIR [--integer-only ELF]... [--target-checks ELF]
+           [--unit-tests ELF --float-bound-N B]
 
 In order: each ``--integer-only`` image must contain no floating-point instruction;
 ``--target-checks`` (startup, SysTick) and ``--unit-tests`` (tests/firmware's runner: every unit
@@ -22,7 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from qemu_run import QemuError, find_qemu, run_qemu
+from tests.cortex_m4.qemu_run import QemuError, find_qemu, run_qemu
 
 
 def sections(text: str) -> dict[str, list[str]]:
@@ -108,7 +108,8 @@ def echo(prefix: str, text: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m tests.cortex_m4.cross_test",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--qemu", default="qemu-system-arm")
     parser.add_argument("--timeout", type=float, default=120.0, help="seconds per QEMU run")
     parser.add_argument("--target", required=True, help="cross-harness.elf (mps2-an386)")

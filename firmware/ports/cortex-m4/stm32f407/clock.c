@@ -1,7 +1,7 @@
 /* PLL: VCO in = HSE / M = 1 MHz, VCO = x N = 336 MHz, SYSCLK = / P = 168 MHz, USB = / Q = 48 MHz.
  * Voltage scale 1 (the STM32F407's reset value) allows 168 MHz; at 2.7..3.6 V that needs 5 flash
  * wait states (RM0090 table 10). */
-#include "clock_stm32f407.h"
+#include "clock.h"
 
 #include "stm32f407.h"
 

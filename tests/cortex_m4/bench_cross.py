@@ -1,7 +1,7 @@
 """Size of the STM32F407 ECU image and instructions per control step on the emulated Cortex-M4.
 
-usage: bench_cross.py --ecu ELF --target ELF --golden-dir DIR --out JSON --work DIR
-                      [--sequence NAME] [--rows N] [--qemu QEMU] [--timeout S]
+usage: python -m tests.cortex_m4.bench_cross --ecu ELF --target ELF --golden-dir DIR
+           --out JSON --work DIR [--sequence NAME] [--rows N] [--qemu QEMU] [--timeout S]
 
 Size: ``arm-none-eabi-size`` (Berkeley) of the ECU image: flash = text + data (the .data load
 image lives in flash), RAM = data + bss (bss includes the stack reserved by the linker script).
@@ -25,7 +25,6 @@ bounds what the core needs below the ECU image's 4 KiB stack.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import statistics
 import subprocess
@@ -36,7 +35,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from qemu_run import QemuError, find_qemu, run_qemu
+from codegen.files import write_json, write_text_atomic
+from tests.cortex_m4.qemu_run import QemuError, find_qemu, run_qemu
 
 FUNCTIONS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick")
 STACK_HIGH_WATER = re.compile(r"^stack high-water (\d+) bytes$", re.MULTILINE)
@@ -160,7 +160,8 @@ def summary(values: list[int]) -> dict[str, float | int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m tests.cortex_m4.bench_cross",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--ecu", required=True, help="suspension-ecu.elf (STM32F407)")
     parser.add_argument("--target", required=True, help="cross-harness.elf (mps2-an386)")
     parser.add_argument("--golden-dir", required=True)
@@ -194,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     lines = chosen.read_text().splitlines()[: args.rows + 1]
     sequence = work / f"{chosen.stem}-{args.rows}.csv"
-    sequence.write_text("\n".join(lines) + "\n")
+    write_text_atomic(sequence, "\n".join(lines) + "\n")
     trace = work / "trace.log"
     result = run_qemu(qemu, args.target, ["cross-harness", str(work / "out.txt"), str(sequence)],
                       args.timeout, ["-singlestep", "-d", "exec,nochain", "-D", str(trace)])
@@ -263,11 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                                        capture_output=True, text=True,
                                        check=False).stdout.splitlines()[0]},
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(out)
+    out = write_json(args.out, report, indent=2)
     per_call = report["target_instructions_per_call"]
     print(f"{out}: flash {size['flash_bytes']} B, RAM {size['ram_bytes']} B (stack high-water "
           f"{report['stack_high_water_bytes']} of {size['stack_bytes']} B); " +

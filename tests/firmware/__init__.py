@@ -1,0 +1,1 @@
+"""Host tests of the firmware core and the Linux port, and their helpers."""
