@@ -20,9 +20,9 @@ FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h
 FW_INC        = -Ifirmware/core -I$(FW_GEN_DIR)
 FW_LINUX_SRC := $(wildcard firmware/ports/linux/*.c)
 FW_LINUX_HDR := $(wildcard firmware/ports/linux/*.h)
-FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c mock_hal.c frames.c \
+FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c golden_csv.c mock_hal.c frames.c \
                   test_fixedpoint.c test_controller.c test_e2e.c test_codec.c test_supervisor.c \
-                  test_ecu.c)
+                  test_ecu.c test_golden_csv.c)
 FW_TEST_HDR  := $(wildcard tests/firmware/*.h)
 FW_OUT       := $(BUILD)/firmware
 

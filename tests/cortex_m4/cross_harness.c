@@ -3,8 +3,8 @@
  *
  * usage: cross-harness OUT.txt GOLDEN.csv...
  *
- * Every GOLDEN.csv (header `defl_raw,acc_raw,force_raw,force_float_N`) is fed, row by row and in
- * lock-step, to three independent instances:
+ * Every GOLDEN.csv (read by tests/firmware/golden_csv.c) is fed, row by row and in lock-step, to
+ * three independent instances:
  *   1. ctrl_step() on the raw sensor counts (the bit-exact fixed-point step alone);
  *   2. an ECU in triggered mode: a SensorFrame built from the row goes to ecu_on_frame(), so E2E,
  *      the codec and the supervisor run too;
@@ -24,11 +24,12 @@
 #include "cross_io.h"
 #include "ecu.h"
 #include "frames.h"
+#include "golden_csv.h"
 #include "hal.h"
 #include "mock_hal.h"
 #include "suspension.h"
 
-enum { LINE_CAP = 128, IO_CHUNK = 4096 };
+enum { IO_CHUNK = 4096 };
 
 /* Triggered mode's bus-silence watchdog; the harness never goes silent, any value >= 1 period. */
 #define SILENCE_TIMEOUT_PERIODS 3u
@@ -113,93 +114,23 @@ static void console_flush(void)
     flush(&console_line);
 }
 
-/* ---- CSV input ------------------------------------------------------------------------------ */
+/* ---- CSV input (tests/firmware/golden_csv.c, over cross_io) ------------------------------- */
 
-typedef struct {
-    int32_t handle;
-    size_t pos;
-    size_t len;
-    unsigned line_no;
-    char buf[IO_CHUNK];
-} reader_t;
-
-/* One line without its terminator. Returns 1 for a line, 0 at end of file, -1 on a read error
- * or a line longer than LINE_CAP - 1 characters. */
-static int read_line(reader_t *r, char *line)
+static int32_t read_handle(void *source, char *buf, size_t cap)
 {
-    size_t n = 0;
-    bool any = false;
-    for (;;) {
-        if (r->pos == r->len) {
-            const int32_t got = io_read(r->handle, r->buf, sizeof r->buf);
-            if (got < 0) {
-                return -1;
-            }
-            if (got == 0) {
-                break;
-            }
-            r->len = (size_t)got;
-            r->pos = 0u;
-        }
-        const char c = r->buf[r->pos++];
-        any = true;
-        if (c == '\n') {
-            break;
-        }
-        if (c == '\r') {
-            continue;
-        }
-        if (n == LINE_CAP - 1u) {
-            return -1;
-        }
-        line[n++] = c;
-    }
-    line[n] = '\0';
-    if (any) {
-        ++r->line_no;
-    }
-    return any ? 1 : 0;
+    return io_read(*(const int32_t *)source, buf, cap);
 }
 
-/* Parses a decimal integer in [lo, hi] ending at ',' or at the end of the line. */
-static bool parse_field(const char **cursor, int64_t lo, int64_t hi, int64_t *out)
+static void report_bad_input(const char *path, const golden_csv_t *csv)
 {
-    const char *p = *cursor;
-    const bool negative = *p == '-';
-    int64_t value = 0;
-    if (negative || *p == '+') {
-        ++p;
-    }
-    if (*p < '0' || *p > '9') {
-        return false;
-    }
-    while (*p >= '0' && *p <= '9') {
-        value = value * 10 + (*p - '0');
-        if (value > (int64_t)1 << 40) {
-            return false;
-        }
-        ++p;
-    }
-    if (*p != ',' && *p != '\0') {
-        return false;
-    }
-    value = negative ? -value : value;
-    if (value < lo || value > hi) {
-        return false;
-    }
-    *cursor = *p == ',' ? p + 1 : p;
-    *out = value;
-    return true;
-}
-
-static bool starts_with(const char *s, const char *prefix)
-{
-    while (*prefix != '\0') {
-        if (*s++ != *prefix++) {
-            return false;
-        }
-    }
-    return true;
+    put_str(&console_line, "error: ");
+    put_str(&console_line, path);
+    put_char(&console_line, ':');
+    put_int(&console_line, (int64_t)csv->line_no);
+    put_str(&console_line, ": ");
+    put_str(&console_line, csv->error);
+    put_str(&console_line, "\n");
+    console_flush();
 }
 
 /* ---- the checks ----------------------------------------------------------------------------- */
@@ -293,11 +224,11 @@ static int64_t commanded_force(uint8_t sensor_counter)
 /* Runs one golden file; returns 2 on bad input (nothing more is checked), else 0. */
 static int run_file(const char *path, writer_t *out, tally_t *tally)
 {
-    static reader_t in;
+    static golden_csv_t csv;
     static ecu_t triggered;
     static ecu_t periodic;
     ctrl_state_t state;
-    char line[LINE_CAP];
+    golden_csv_row_t row;
     check_t vs_golden = {"ctrl_step force equals the golden force_raw", 0u, 0u, 0, 0};
     check_t vs_triggered = {"triggered ecu_on_frame ForceCmd equals ctrl_step", 0u, 0u, 0, 0};
     check_t vs_periodic = {"periodic ecu_on_tick ForceCmd equals ctrl_step", 0u, 0u, 0, 0};
@@ -305,22 +236,17 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
     unsigned out_of_range = 0;
     int status = 0;
 
-    in.handle = io_open(path, 0);
-    in.pos = in.len = 0u;
-    in.line_no = 0u;
-    if (in.handle < 0) {
+    int32_t handle = io_open(path, 0);
+    if (handle < 0) {
         put_str(&console_line, "error: cannot open golden file ");
         put_str(&console_line, path);
         put_str(&console_line, "\n");
         console_flush();
         return 2;
     }
-    if (read_line(&in, line) != 1 || !starts_with(line, "defl_raw,acc_raw,force_raw")) {
-        put_str(&console_line, "error: ");
-        put_str(&console_line, path);
-        put_str(&console_line, ":1: header must start with defl_raw,acc_raw,force_raw\n");
-        console_flush();
-        io_close(in.handle);
+    if (!golden_csv_open(&csv, read_handle, &handle)) {
+        report_bad_input(path, &csv);
+        io_close(handle);
         return 2;
     }
 
@@ -334,44 +260,27 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
         !ecu_init(&periodic, &ctrl_tables, &periodic_config)) {
         put_str(&console_line, "error: ecu_init rejected the generated tables or the config\n");
         console_flush();
-        io_close(in.handle);
+        io_close(handle);
         return 2;
     }
 
     for (;;) {
-        const int got = read_line(&in, line);
-        if (got == 0) {
+        const golden_csv_status_t got = golden_csv_next(&csv, &row);
+        if (got == GOLDEN_CSV_END) {
             break;
         }
-        const char *cursor = line;
-        int64_t defl = 0, acc = 0, golden = 0;
-        const char *bad = 0;
-        if (got < 0) {
-            bad = "line unreadable or longer than 127 characters";
-        } else if (!parse_field(&cursor, INT16_MIN, INT16_MAX, &defl)) {
-            bad = "defl_raw is not an int16";
-        } else if (!parse_field(&cursor, INT16_MIN, INT16_MAX, &acc)) {
-            bad = "acc_raw is not an int16";
-        } else if (!parse_field(&cursor, INT32_MIN, INT32_MAX, &golden)) {
-            bad = "force_raw is not an int32";
-        }
-        if (bad != 0) {
-            put_str(&console_line, "error: ");
-            put_str(&console_line, path);
-            put_char(&console_line, ':');
-            put_int(&console_line, in.line_no);
-            put_str(&console_line, ": ");
-            put_str(&console_line, bad);
-            put_str(&console_line, "\n");
-            console_flush();
+        if (got == GOLDEN_CSV_ERROR) {
+            report_bad_input(path, &csv);
             status = 2;
             break;
         }
+        const int16_t defl = row.defl_raw;
+        const int16_t acc = row.acc_raw;
 
-        const int32_t y[CTRL_NY] = {(int32_t)defl, (int32_t)acc};
+        const int32_t y[CTRL_NY] = {defl, acc};
         const int32_t force = ctrl_step(&state, &ctrl_tables, y);
         const uint8_t counter = (uint8_t)(rows % E2E_COUNTER_MODULUS);
-        const hal_can_frame_t frame = sensor_frame(counter, (int16_t)defl, (int16_t)acc);
+        const hal_can_frame_t frame = sensor_frame(counter, defl, acc);
         mock_advance(CTRL_SAMPLE_PERIOD_US);
 
         put_int(out, rows);
@@ -391,14 +300,14 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
         check_row(&vs_periodic, rows, commanded_force(counter), force);
         put_char(out, '\n');
 
-        if (!suspension_sensor_frame_susp_defl_is_in_range((int16_t)defl) ||
-            !suspension_sensor_frame_body_acc_is_in_range((int16_t)acc)) {
+        if (!suspension_sensor_frame_susp_defl_is_in_range(defl) ||
+            !suspension_sensor_frame_body_acc_is_in_range(acc)) {
             ++out_of_range;
         }
-        check_row(&vs_golden, rows, force, golden);
+        check_row(&vs_golden, rows, force, row.force_raw);
         ++rows;
     }
-    io_close(in.handle);
+    io_close(handle);
     if (status == 0 && rows == 0u) {
         put_str(&console_line, "error: ");
         put_str(&console_line, path);

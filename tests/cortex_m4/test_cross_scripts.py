@@ -197,10 +197,14 @@ HEADER = "defl_raw,acc_raw,force_raw,force_float_N\n"
 
 @pytest.mark.parametrize("run", harness_runners())
 @pytest.mark.parametrize(("content", "status", "message"), [
-    ("defl,acc,force\n1,2,3\n", 2, "1: header must start with defl_raw,acc_raw,force_raw"),
+    ("defl,acc,force\n1,2,3\n", 2, "bad.csv:1: header must be " + HEADER.strip()),
+    (HEADER.strip() + ",extra\n1,2,3,4,5\n", 2, "bad.csv:1: header must be"),
     (HEADER + "0,0,0,0\n40000,0,0,0\n", 2, "bad.csv:3: defl_raw is not an int16"),
     (HEADER + "1,x,0,0\n", 2, "bad.csv:2: acc_raw is not an int16"),
     (HEADER + "1,2\n", 2, "bad.csv:2: force_raw is not an int32"),
+    (HEADER + "1,2,3\n", 2, "bad.csv:2: force_float_N is missing"),
+    (HEADER + "1,2,3,x\n", 2, "bad.csv:2: force_float_N is not a decimal number"),
+    (HEADER + "1,2,3,4,5\n", 2, "bad.csv:2: more than 4 fields"),
     (HEADER, 2, "bad.csv: no data rows"),
     (HEADER + "0,0,1,0.1\n", 1, "FAIL"),     # zero input gives zero force, not 1
 ])

@@ -8,11 +8,10 @@
 
 #include "controller.h"
 #include "controller_tables.h"
+#include "golden_csv.h"
 #include "testing.h"
 
 #define FORCE_N_PER_COUNT 0.1 /* DBC ForceCmd.Force scale */
-#define HEADER "defl_raw,acc_raw,force_raw,force_float_N"
-#define MAX_LINE 256
 
 typedef struct {
     const char *path;
@@ -27,41 +26,16 @@ static golden_result_t results[64];
 static int result_count;
 static const golden_options_t *options;
 
-/* Strict integer field: whole token, in [lo, hi]. */
-static bool parse_long(const char *text, long lo, long hi, long *out)
+static int32_t read_file(void *source, char *buf, size_t cap)
 {
-    char *end = NULL;
-    errno = 0;
-    const long v = strtol(text, &end, 10);
-    if (end == text || *end != '\0' || errno != 0 || v < lo || v > hi) {
-        return false;
-    }
-    *out = v;
-    return true;
-}
-
-static bool parse_row(char *line, long values[3], double *force_float_N)
-{
-    char *fields[4];
-    int n = 0;
-    for (char *tok = strtok(line, ",\r\n"); tok != NULL; tok = strtok(NULL, ",\r\n")) {
-        if (n == 4) {
-            return false;
-        }
-        fields[n++] = tok;
-    }
-    if (n != 4 || !parse_long(fields[0], INT16_MIN, INT16_MAX, &values[0]) ||
-        !parse_long(fields[1], INT16_MIN, INT16_MAX, &values[1]) ||
-        !parse_long(fields[2], -ctrl_tables.force_limit_raw, ctrl_tables.force_limit_raw, &values[2])) {
-        return false;
-    }
-    char *end = NULL;
-    *force_float_N = strtod(fields[3], &end);
-    return end != fields[3] && *end == '\0' && isfinite(*force_float_N);
+    FILE *f = source;
+    const size_t got = fread(buf, 1u, cap, f);
+    return ferror(f) ? -1 : (int32_t)got;
 }
 
 static void golden_file(const char *path)
 {
+    static golden_csv_t csv;
     golden_result_t *r = &results[result_count++];
     memset(r, 0, sizeof *r);
     r->path = path;
@@ -70,32 +44,29 @@ static void golden_file(const char *path)
         testing_fail(__FILE__, __LINE__, "cannot open %s: %s", path, strerror(errno));
         return;
     }
-    char line[MAX_LINE];
-    if (fgets(line, sizeof line, f) == NULL || strncmp(line, HEADER, strlen(HEADER)) != 0 ||
-        strspn(line + strlen(HEADER), "\r\n") != strlen(line + strlen(HEADER))) {
-        testing_fail(__FILE__, __LINE__, "%s: first line must be %s", path, HEADER);
+    if (!golden_csv_open(&csv, read_file, f)) {
+        testing_fail(__FILE__, __LINE__, "%s:%lu: %s", path, csv.line_no, csv.error);
         fclose(f);
         return;
     }
     r->readable = true;
     ctrl_state_t state;
     ctrl_reset(&state);
-    long line_no = 1;
-    while (fgets(line, sizeof line, f) != NULL) {
-        ++line_no;
-        long v[3];
-        double force_float_N = 0.0;
-        if (!parse_row(line, v, &force_float_N)) {
-            testing_fail(__FILE__, __LINE__, "%s:%ld: malformed row", path, line_no);
-            r->readable = false;
+    golden_csv_row_t row;
+    golden_csv_status_t status;
+    while ((status = golden_csv_next(&csv, &row)) == GOLDEN_CSV_ROW) {
+        const double force_float_N = strtod(row.force_float_N, NULL);
+        if (!isfinite(force_float_N)) {
+            csv.error = "force_float_N is not finite";
+            status = GOLDEN_CSV_ERROR;
             break;
         }
-        const int32_t y[2] = {(int32_t)v[0], (int32_t)v[1]};
+        const int32_t y[2] = {row.defl_raw, row.acc_raw};
         const int32_t u = ctrl_step(&state, &ctrl_tables, y);
-        if (u != v[2]) {
+        if (u != row.force_raw) {
             if (r->mismatches++ == 0) {
-                testing_fail(__FILE__, __LINE__, "%s:%ld: step %ld: C force %ld, golden %ld", path,
-                             line_no, r->steps, (long)u, v[2]);
+                testing_fail(__FILE__, __LINE__, "%s:%lu: step %ld: C force %ld, golden %ld", path,
+                             csv.line_no, r->steps, (long)u, (long)row.force_raw);
             }
         }
         const double error = fabs((double)u * FORCE_N_PER_COUNT - force_float_N);
@@ -106,6 +77,10 @@ static void golden_file(const char *path)
         ++r->steps;
     }
     fclose(f);
+    if (status == GOLDEN_CSV_ERROR) {
+        testing_fail(__FILE__, __LINE__, "%s:%lu: %s", path, csv.line_no, csv.error);
+        r->readable = false;
+    }
     if (r->steps == 0) {
         testing_fail(__FILE__, __LINE__, "%s: no rows", path);
     }

@@ -1,5 +1,5 @@
-/* Golden-vector tests: each CSV (header defl_raw,acc_raw,force_raw,force_float_N, one row per step
- * from x = 0, written by codegen) is run through ctrl_step() with the generated ctrl_tables. */
+/* Golden-vector tests: each CSV (golden_csv.h: one row per step from x = 0, written by codegen)
+ * is run through ctrl_step() with the generated ctrl_tables. */
 #ifndef GOLDEN_H
 #define GOLDEN_H
 

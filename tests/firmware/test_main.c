@@ -109,6 +109,7 @@ int main(int argc, char **argv)
     run_codec_tests();
     run_supervisor_tests();
     run_ecu_tests();
+    run_golden_csv_tests();
     if (!golden_run_all(&golden, &argv[first_csv], argc - first_csv)) {
         ++failed;
         printf("FAIL golden report %s could not be written\n", golden.report_path);

@@ -35,5 +35,6 @@ void run_e2e_tests(void);
 void run_codec_tests(void);
 void run_supervisor_tests(void);
 void run_ecu_tests(void);
+void run_golden_csv_tests(void);
 
 #endif

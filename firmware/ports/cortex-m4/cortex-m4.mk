@@ -53,11 +53,12 @@ M4_ECU_SRC  := $(addprefix $(M4_DIR)/,startup.c systick.c) \
 M4_ECU_OBJ  := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_ECU_SRC))
 M4_MODES    := triggered periodic
 M4_MAIN_OBJ := $(M4_MODES:%=$(M4_BUILD)/obj/mode-%/main.o)
-# The harness drives the ECU through the host tests' mock HAL and frame helpers (portable C).
-M4_MOCK_SRC := tests/firmware/mock_hal.c tests/firmware/frames.c
+# The harness reads the golden files with the host tests' reader and drives the ECU through
+# their mock HAL and frame helpers (portable C).
+M4_HELPER_SRC := tests/firmware/mock_hal.c tests/firmware/frames.c tests/firmware/golden_csv.c
 M4_SH_SRC   := $(M4_DIR)/startup.c $(M4_TEST_DIR)/semihosting.c
 M4_QEMU_SRC := $(M4_SH_SRC) $(addprefix $(M4_TEST_DIR)/,cross_io_semihosting.c cross_harness.c) \
-               $(M4_MOCK_SRC)
+               $(M4_HELPER_SRC)
 M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_QEMU_SRC))
 # The host unit-test runner and suites (firmware.mk's FW_TEST_SRC) on the target; their
 # fixed-point suite needs __int128 (see unit_tests_target.c). Full newlib (nano's printf lacks
@@ -68,7 +69,7 @@ M4_UT_OBJ   := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_UT_SUITES)) $(M4_BUILD)/o
                $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_SH_SRC) $(M4_TEST_DIR)/unit_tests_target.c)
 M4_CHECK_SRC := $(M4_SH_SRC) $(M4_DIR)/systick.c $(M4_TEST_DIR)/target_checks.c
 M4_CHECK_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CHECK_SRC))
-M4_HOST_SRC := $(M4_CORE_SRC) $(M4_MOCK_SRC) \
+M4_HOST_SRC := $(M4_CORE_SRC) $(M4_HELPER_SRC) \
                $(addprefix $(M4_TEST_DIR)/,cross_io_posix.c cross_harness.c)
 M4_HOST_OBJ := $(patsubst %.c,$(M4_BUILD)/host-obj/%.o,$(M4_HOST_SRC))
 M4_TEST_SRC := $(M4_TEST_DIR)/test_bxcan_codec.c $(M4_BOARD)/bxcan_codec.c
