@@ -4,7 +4,12 @@
 
 FW_GEN_DIR   ?= firmware/generated
 FW_CC        ?= gcc
-FW_WARN      := -std=c99 -Wall -Wextra -Wconversion -Werror
+# Warnings for every C build of the core, the ports, the generated files, the tests and the bench
+# (host, -m32 and Cortex-M4); docs/firmware.md, "Warnings", says why each one and what is left out.
+FW_WARN      := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wsign-conversion -Wswitch-enum \
+                -Wcast-align=strict -Wmissing-prototypes -Wstrict-prototypes -Wundef -Wshadow \
+                -Wdouble-promotion -Wformat=2 -Wcast-qual -Wwrite-strings -Wpointer-arith -Wvla \
+                -Wold-style-definition -Wredundant-decls -Wlogical-op -Wduplicated-cond -Werror
 FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 # |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
 # tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
@@ -67,15 +72,24 @@ $(FW_OUT)/tests/fw-tests: $(FW_TEST_DEPS)
 $(FW_OUT)/tests/fw-tests-san: $(FW_TEST_DEPS)
 	$(call fw_link,$@,$(FW_SAN) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
 
-# Unit tests and golden vectors, plain (-O2) and under ASan+UBSan; then the executable's
-# command-line and interface error paths (pytest), plain and under the sanitizers.
+# The same tests for i386 (ILP32: 32-bit long and pointers, like the Cortex-M4), under UBSan, so
+# no width of the core's arithmetic silently comes from the 64-bit host ABI (needs gcc-multilib).
+FW_M32 := -m32 -O2 -g -fsanitize=undefined -fno-sanitize-recover=all
+$(FW_OUT)/tests/fw-tests-m32: $(FW_TEST_DEPS)
+	$(call fw_link,$@,$(FW_M32) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
+
+# Unit tests and golden vectors, plain (-O2), under ASan+UBSan and at -m32; then the
+# executable's command-line and interface error paths (pytest), plain and under the sanitizers.
 test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-tests-san \
-               $(FW_OUT)/suspension-ecu $(FW_OUT)/tests/suspension-ecu-san $(VENV_STAMP)
+               $(FW_OUT)/tests/fw-tests-m32 $(FW_OUT)/suspension-ecu \
+               $(FW_OUT)/tests/suspension-ecu-san $(VENV_STAMP)
 	bound=$(FW_FLOAT_BOUND_N) && \
 	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
 	    $(FW_GOLDEN_CSVS) && \
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS)
+	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS) && \
+	UBSAN_OPTIONS=print_stacktrace=1 \
+	    $(FW_OUT)/tests/fw-tests-m32 --float-bound-N $$bound $(FW_GOLDEN_CSVS)
 	FW_ECU=$(FW_OUT)/suspension-ecu $(PY) -m pytest -q tests/firmware
 	FW_ECU=$(FW_OUT)/tests/suspension-ecu-san $(PY) -m pytest -q tests/firmware/test_ecu_cli.py
 

@@ -1,22 +1,27 @@
-/* rshr / sat32 / clamp at every edge, and rshr against an exact 128-bit reference. */
+/* rshr / sat32 / clamp at every edge, and rshr against an exact double-word reference. */
 #include <stdint.h>
 
 #include "fixedpoint.h"
 #include "testing.h"
 
-/* floor((a + 2^(s-1)) / 2^s) in exact 128-bit arithmetic (GCC/Clang host only). */
+/* floor((a + 2^(s-1)) / 2^s), s in 1..63, exactly: a sign-extended to 128-bit two's complement
+ * in two uint64 words (hi:lo), 2^(s-1) added with carry, then an arithmetic right shift, which
+ * is the floor. No __int128, so the suite runs the same at -m32 and on the 32-bit target; and
+ * add-then-shift in double width is not the method fixed_rshr uses (quotient, then remainder). */
 static int64_t reference_rshr(int64_t a, unsigned s)
 {
     if (s == 0u) {
         return a;
     }
-    const __int128 num = (__int128)a + ((__int128)1 << (s - 1u));
-    const __int128 den = (__int128)1 << s;
-    __int128 q = num / den; /* C truncates towards zero: correct to the floor */
-    if (num % den != 0 && num < 0) {
-        q -= 1;
+    const uint64_t half = UINT64_C(1) << (s - 1u);
+    uint64_t hi = a < 0 ? UINT64_MAX : 0u;
+    uint64_t lo = (uint64_t)a + half;
+    if (lo < half) {
+        ++hi; /* carry out of the low word */
     }
-    return (int64_t)q;
+    /* The quotient fits in int64, so the low word of (hi:lo) >> s is all of it. */
+    const uint64_t q = (lo >> s) | (hi << (64u - s));
+    return (q <= (uint64_t)INT64_MAX) ? (int64_t)q : -(int64_t)(~q) - 1;
 }
 
 static void test_rshr_shift_zero_is_identity(void)

@@ -71,6 +71,10 @@ static void usage(FILE *out)
           out);
 }
 
+/* The target build renames main to fw_tests_main and calls it from unit_tests_target.c; the
+ * prototype is what -Wmissing-prototypes asks of such an external function. */
+int main(int argc, char **argv);
+
 int main(int argc, char **argv)
 {
     golden_options_t golden = {-1.0, NULL};

@@ -5,9 +5,11 @@
 
 void testing_run(const char *name, void (*test)(void));
 void testing_run_with(const char *name, void (*test)(const char *), const char *arg);
-void testing_fail(const char *file, int line, const char *format, ...);
+/* The format attributes let the compiler check each call's arguments against its format. */
+void testing_fail(const char *file, int line, const char *format, ...)
+    __attribute__((format(printf, 3, 4)));
 /* Informative line printed under the running test (measured figures). */
-void testing_note(const char *format, ...);
+void testing_note(const char *format, ...) __attribute__((format(printf, 1, 2)));
 
 #define RUN(test) testing_run(#test, test)
 

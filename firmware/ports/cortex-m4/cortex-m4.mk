@@ -25,7 +25,7 @@ ARM_SIZE := arm-none-eabi-size
 QEMU_ARM := qemu-system-arm
 M4_HOST_CC ?= $(FW_CC)
 
-M4_WARN   := -std=c99 -Wall -Wextra -Wconversion -Werror
+M4_WARN   := $(FW_WARN)
 M4_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 M4_INC    := -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -I$(M4_BOARD)
 # Only objects compiled from tests/ see the test helpers: the ECU image includes nothing of them.
@@ -60,11 +60,9 @@ M4_SH_SRC   := $(M4_DIR)/startup.c $(M4_TEST_DIR)/semihosting.c
 M4_QEMU_SRC := $(M4_SH_SRC) $(addprefix $(M4_TEST_DIR)/,cross_io_semihosting.c cross_harness.c) \
                $(M4_HELPER_SRC)
 M4_QEMU_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_QEMU_SRC))
-# The host unit-test runner and suites (firmware.mk's FW_TEST_SRC) on the target; their
-# fixed-point suite needs __int128 (see unit_tests_target.c). Full newlib (nano's printf lacks
-# %lld).
-M4_UT_SUITES := $(filter-out tests/firmware/test_fixedpoint.c tests/firmware/test_main.c, \
-                              $(FW_TEST_SRC))
+# The host unit-test runner and every suite (firmware.mk's FW_TEST_SRC) on the target, main
+# renamed. Full newlib (nano's printf lacks %lld).
+M4_UT_SUITES := $(filter-out tests/firmware/test_main.c,$(FW_TEST_SRC))
 M4_UT_OBJ   := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_UT_SUITES)) $(M4_BUILD)/obj/ut/test_main.o \
                $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_SH_SRC) $(M4_TEST_DIR)/unit_tests_target.c)
 M4_CHECK_SRC := $(M4_SH_SRC) $(M4_DIR)/systick.c $(M4_TEST_DIR)/target_checks.c

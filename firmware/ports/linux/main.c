@@ -10,6 +10,7 @@
 #include <net/if.h>
 #include <poll.h>
 #include <signal.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -63,10 +64,16 @@ static void usage(FILE *out)
             MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS);
 }
 
-static int usage_error(const char *format, const char *arg)
+/* The format attribute lets the compiler check every call's arguments against its format. */
+static int usage_error(const char *format, ...) __attribute__((format(printf, 1, 2)));
+
+static int usage_error(const char *format, ...)
 {
+    va_list args;
+    va_start(args, format);
     fputs("suspension-ecu: ", stderr);
-    fprintf(stderr, format, arg);
+    vfprintf(stderr, format, args);
+    va_end(args);
     fputs("\n(see suspension-ecu --help)\n", stderr);
     return EXIT_USAGE;
 }
@@ -129,7 +136,7 @@ static int parse_args(int argc, char **argv, options_t *opt)
         }
     }
     if (opt->iface == NULL) {
-        return usage_error("%s", "--iface IFACE is required");
+        return usage_error("--iface IFACE is required");
     }
     return 0;
 }
