@@ -31,7 +31,7 @@ FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c golden_csv.c mo
 FW_TEST_HDR  := $(wildcard tests/firmware/*.h)
 FW_OUT       := $(BUILD)/firmware
 
-.PHONY: firmware test-firmware bench-firmware test-firmware-vcan
+.PHONY: firmware test-firmware bench-firmware test-firmware-vcan lint-c format-c
 
 firmware: $(FW_OUT)/suspension-ecu
 
@@ -123,5 +123,18 @@ bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests $(FW_STACK_DIR
 # The executable over a real bus with can-utils (host vcan, else a VM; ~1 min under TCG).
 test-firmware-vcan: $(FW_OUT)/suspension-ecu $(VENV_STAMP)
 	$(PY) -m hil.can.interface -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
+
+# The hand-written C (.clang-format at the top); firmware/generated/ stays as codegen emits it.
+FW_FORMAT_SRC = $(sort $(wildcard firmware/core/*.[ch] firmware/ports/*/*.[ch] \
+                                  firmware/ports/*/*/*.[ch] tests/*/*.[ch] bench/*/*.[ch]))
+CLANG_FORMAT ?= clang-format
+
+lint-c:
+	@command -v $(CLANG_FORMAT) >/dev/null || { echo "lint-c: $(CLANG_FORMAT) not found;" \
+	  "apt-get install clang-format" >&2; exit 1; }
+	$(CLANG_FORMAT) --dry-run --Werror $(FW_FORMAT_SRC)
+
+format-c:
+	$(CLANG_FORMAT) -i $(FW_FORMAT_SRC)
 
 -include firmware/ports/cortex-m4/cortex-m4.mk
