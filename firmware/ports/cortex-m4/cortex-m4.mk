@@ -116,8 +116,11 @@ $(M4_BUILD)/host-obj/%.o: %.c | m4-generated
 	@mkdir -p $(@D)
 	$(M4_HOST_CC) $(M4_HOST_CFLAGS) -c $< -o $@
 
+# The compiler's dependency lists of the image's objects must name nothing under tests/.
 $(M4_BUILD)/suspension-ecu-%.elf: $(M4_ECU_OBJ) $(M4_BUILD)/obj/mode-%/main.o $(M4_CORE_OBJ) \
                                    $(M4_BOARD)/stm32f407.ld $(M4_DIR)/sections.ld
+	@if grep -lE '(^|[ :])tests/' $(patsubst %.o,%.d,$(filter %.o,$^)); then \
+	  echo "cross: the ECU objects above include files from tests/" >&2; exit 1; fi
 	$(ARM_CC) $(M4_LDFLAGS) -T$(M4_BOARD)/stm32f407.ld -Wl,-Map=$(@:.elf=.map) \
 	  $(filter %.o,$^) -o $@
 
