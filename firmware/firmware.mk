@@ -4,12 +4,17 @@
 
 FW_GEN_DIR   ?= firmware/generated
 FW_CC        ?= gcc
-FW_WARN      := -std=c99 -Wall -Wextra -Wconversion -Werror
+# Warnings for every C build of the core, the ports, the generated files, the tests and the bench
+# (host, -m32 and Cortex-M4); docs/firmware.md, "Warnings", says why each one and what is left out.
+FW_WARN      := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wsign-conversion -Wswitch-enum \
+                -Wcast-align=strict -Wmissing-prototypes -Wstrict-prototypes -Wundef -Wshadow \
+                -Wdouble-promotion -Wformat=2 -Wcast-qual -Wwrite-strings -Wpointer-arith -Wvla \
+                -Wold-style-definition -Wredundant-decls -Wlogical-op -Wduplicated-cond -Werror
 FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 # |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
 # tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
 FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
-FW_FLOAT_BOUND_N ?= $$($(PY) tests/firmware/float_bound.py $(FW_SUMMARY_JSON))
+FW_FLOAT_BOUND_N ?= $$($(PY) -m tests.firmware.float_bound $(FW_SUMMARY_JSON))
 FW_GOLDEN_CSVS = $(BUILD)/codegen/golden/*.csv
 
 FW_CORE_SRC  := $(addprefix firmware/core/,fixedpoint.c controller.c e2e.c supervisor.c ecu.c)
@@ -20,13 +25,13 @@ FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h
 FW_INC        = -Ifirmware/core -I$(FW_GEN_DIR)
 FW_LINUX_SRC := $(wildcard firmware/ports/linux/*.c)
 FW_LINUX_HDR := $(wildcard firmware/ports/linux/*.h)
-FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c mock_hal.c frames.c \
+FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c golden_csv.c mock_hal.c frames.c \
                   test_fixedpoint.c test_controller.c test_e2e.c test_codec.c test_supervisor.c \
-                  test_ecu.c)
+                  test_ecu.c test_golden_csv.c)
 FW_TEST_HDR  := $(wildcard tests/firmware/*.h)
 FW_OUT       := $(BUILD)/firmware
 
-.PHONY: firmware test-firmware bench-firmware test-firmware-vcan
+.PHONY: firmware test-firmware bench-firmware test-firmware-vcan lint-c format-c
 
 firmware: $(FW_OUT)/suspension-ecu
 
@@ -67,19 +72,28 @@ $(FW_OUT)/tests/fw-tests: $(FW_TEST_DEPS)
 $(FW_OUT)/tests/fw-tests-san: $(FW_TEST_DEPS)
 	$(call fw_link,$@,$(FW_SAN) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
 
-# Unit tests and golden vectors, plain (-O2) and under ASan+UBSan; then the executable's
-# command-line and interface error paths (pytest), plain and under the sanitizers.
+# The same tests for i386 (ILP32: 32-bit long and pointers, like the Cortex-M4), under UBSan, so
+# no width of the core's arithmetic silently comes from the 64-bit host ABI (needs gcc-multilib).
+FW_M32 := -m32 -O2 -g -fsanitize=undefined -fno-sanitize-recover=all
+$(FW_OUT)/tests/fw-tests-m32: $(FW_TEST_DEPS)
+	$(call fw_link,$@,$(FW_M32) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
+
+# Unit tests and golden vectors, plain (-O2), under ASan+UBSan and at -m32; then the
+# executable's command-line and interface error paths (pytest), plain and under the sanitizers.
 test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-tests-san \
-               $(FW_OUT)/suspension-ecu $(FW_OUT)/tests/suspension-ecu-san $(VENV_STAMP)
+               $(FW_OUT)/tests/fw-tests-m32 $(FW_OUT)/suspension-ecu \
+               $(FW_OUT)/tests/suspension-ecu-san $(VENV_STAMP)
 	bound=$(FW_FLOAT_BOUND_N) && \
 	$(FW_OUT)/tests/fw-tests --float-bound-N $$bound --golden-report $(FW_OUT)/golden.json \
 	    $(FW_GOLDEN_CSVS) && \
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS)
+	    $(FW_OUT)/tests/fw-tests-san --float-bound-N $$bound $(FW_GOLDEN_CSVS) && \
+	UBSAN_OPTIONS=print_stacktrace=1 \
+	    $(FW_OUT)/tests/fw-tests-m32 --float-bound-N $$bound $(FW_GOLDEN_CSVS)
 	FW_ECU=$(FW_OUT)/suspension-ecu $(PY) -m pytest -q tests/firmware
 	FW_ECU=$(FW_OUT)/tests/suspension-ecu-san $(PY) -m pytest -q tests/firmware/test_ecu_cli.py
 
-FW_BENCH_SRC := $(addprefix tests/firmware/,bench_main.c mock_hal.c frames.c)
+FW_BENCH_SRC := bench/firmware/fw_bench.c $(addprefix tests/firmware/,mock_hal.c frames.c)
 $(FW_OUT)/bench/fw-bench: $(FW_ALL_GEN) $(FW_BENCH_SRC) $(FW_TEST_HDR) $(FW_CORE_SRC) $(FW_CORE_HDR)
 	$(call fw_link,$@,-O2 -g $(FW_TEST_FLAGS),$(FW_BENCH_SRC) $(FW_CORE_SRC) $(FW_GEN_SRC) \
 	    $(FW_CODEC_SRC))
@@ -102,12 +116,25 @@ bench-firmware: $(FW_OUT)/bench/fw-bench $(FW_OUT)/tests/fw-tests $(FW_STACK_DIR
 	    $(FW_GOLDEN_CSVS) > $(FW_OUT)/bench/tests.log
 	valgrind --tool=callgrind --callgrind-out-file=$(FW_OUT)/bench/callgrind.out \
 	    $(FW_OUT)/bench/fw-bench $(FW_OUT)/bench/meta.json 2> $(FW_OUT)/bench/valgrind.log
-	$(PY) tests/firmware/bench_report.py --callgrind $(FW_OUT)/bench/callgrind.out \
+	$(PY) -m bench.firmware --callgrind $(FW_OUT)/bench/callgrind.out \
 	    --meta $(FW_OUT)/bench/meta.json --golden $(FW_OUT)/golden.json \
 	    --callgraph $(FW_STACK_DIR)/*.ci --out $(BUILD)/bench/firmware.json
 
 # The executable over a real bus with can-utils (host vcan, else a VM; ~1 min under TCG).
 test-firmware-vcan: $(FW_OUT)/suspension-ecu $(VENV_STAMP)
 	$(PY) -m hil.can.interface -- $(PY) tests/firmware/vcan_check.py --ecu $(FW_OUT)/suspension-ecu
+
+# The hand-written C (.clang-format at the top); firmware/generated/ stays as codegen emits it.
+FW_FORMAT_SRC = $(sort $(wildcard firmware/core/*.[ch] firmware/ports/*/*.[ch] \
+                                  firmware/ports/*/*/*.[ch] tests/*/*.[ch] bench/*/*.[ch]))
+CLANG_FORMAT ?= clang-format
+
+lint-c:
+	@command -v $(CLANG_FORMAT) >/dev/null || { echo "lint-c: $(CLANG_FORMAT) not found;" \
+	  "apt-get install clang-format" >&2; exit 1; }
+	$(CLANG_FORMAT) --dry-run --Werror $(FW_FORMAT_SRC)
+
+format-c:
+	$(CLANG_FORMAT) -i $(FW_FORMAT_SRC)
 
 -include firmware/ports/cortex-m4/cortex-m4.mk

@@ -1,4 +1,4 @@
-"""Tests of the Cortex-M4 cross-test and bench scripts (firmware/ports/cortex-m4/*.py): the output
+"""Tests of the Cortex-M4 cross-test and bench scripts (tests/cortex_m4/*.py): the output
 comparison must catch any difference, the trace counter must attribute instructions exactly, and
 QEMU command lines must refuse arguments the target cannot split."""
 
@@ -7,16 +7,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-PORT = Path(__file__).resolve().parents[2] / "firmware" / "ports" / "cortex-m4"
-sys.path.insert(0, str(PORT))
-
-import bench_cross  # noqa: E402
-import cross_test  # noqa: E402
-import qemu_run  # noqa: E402
+from tests.cortex_m4 import bench_cross, cross_test, qemu_run
 
 HOST = "# a.csv\n0 10 T 200#aa P 200#aa\n1 11 T 200#bb P 200#bb\n# b.csv\n0 -5 T P\n"
 
@@ -203,10 +197,14 @@ HEADER = "defl_raw,acc_raw,force_raw,force_float_N\n"
 
 @pytest.mark.parametrize("run", harness_runners())
 @pytest.mark.parametrize(("content", "status", "message"), [
-    ("defl,acc,force\n1,2,3\n", 2, "1: header must start with defl_raw,acc_raw,force_raw"),
+    ("defl,acc,force\n1,2,3\n", 2, "bad.csv:1: header must be " + HEADER.strip()),
+    (HEADER.strip() + ",extra\n1,2,3,4,5\n", 2, "bad.csv:1: header must be"),
     (HEADER + "0,0,0,0\n40000,0,0,0\n", 2, "bad.csv:3: defl_raw is not an int16"),
     (HEADER + "1,x,0,0\n", 2, "bad.csv:2: acc_raw is not an int16"),
     (HEADER + "1,2\n", 2, "bad.csv:2: force_raw is not an int32"),
+    (HEADER + "1,2,3\n", 2, "bad.csv:2: force_float_N is missing"),
+    (HEADER + "1,2,3,x\n", 2, "bad.csv:2: force_float_N is not a decimal number"),
+    (HEADER + "1,2,3,4,5\n", 2, "bad.csv:2: more than 4 fields"),
     (HEADER, 2, "bad.csv: no data rows"),
     (HEADER + "0,0,1,0.1\n", 1, "FAIL"),     # zero input gives zero force, not 1
 ])

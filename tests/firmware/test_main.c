@@ -71,6 +71,10 @@ static void usage(FILE *out)
           out);
 }
 
+/* The target build renames main to fw_tests_main and calls it from unit_tests_target.c; the
+ * prototype is what -Wmissing-prototypes asks of such an external function. */
+int main(int argc, char **argv);
+
 int main(int argc, char **argv)
 {
     golden_options_t golden = {-1.0, NULL};
@@ -109,6 +113,7 @@ int main(int argc, char **argv)
     run_codec_tests();
     run_supervisor_tests();
     run_ecu_tests();
+    run_golden_csv_tests();
     if (!golden_run_all(&golden, &argv[first_csv], argc - first_csv)) {
         ++failed;
         printf("FAIL golden report %s could not be written\n", golden.report_path);
