@@ -12,6 +12,7 @@ from pathlib import Path
 
 from codegen.files import write_json
 from codegen.implement.quantize import QuantizationError
+from codegen.inputs.protocol import DEFAULT_DBC
 from codegen.output import emit
 from codegen.output.summary import design_json, summary, table
 from codegen.pipeline import CONTROLLERS, InputError, run
@@ -28,7 +29,7 @@ def parser() -> argparse.ArgumentParser:
         epilog="exit codes: 0 ok, 1 stale output (--check), 2 bad input, 3 design/proof failed")
     p.add_argument("--vehicle", type=Path, default=REPO / "codegen" / "vehicles" / "paper.toml",
                    help="vehicle file (TOML; default codegen/vehicles/paper.toml)")
-    p.add_argument("--dbc", type=Path, default=REPO / "firmware" / "protocol" / "suspension.dbc",
+    p.add_argument("--dbc", type=Path, default=DEFAULT_DBC,
                    help="CAN database the codecs and raw scales come from "
                         "(default firmware/protocol/suspension.dbc)")
     p.add_argument("--out", type=Path, default=REPO / "firmware" / "generated",

@@ -16,7 +16,8 @@ FW_CORE_SRC  := $(addprefix firmware/core/,fixedpoint.c controller.c e2e.c super
 FW_CORE_HDR  := $(wildcard firmware/core/*.h)
 FW_GEN_SRC    = $(FW_GEN_DIR)/controller_tables.c
 FW_CODEC_SRC  = $(FW_GEN_DIR)/suspension.c
-FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h
+FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h \
+                $(FW_GEN_DIR)/protocol_constants.h
 FW_INC        = -Ifirmware/core -I$(FW_GEN_DIR)
 FW_LINUX_SRC := $(wildcard firmware/ports/linux/*.c)
 FW_LINUX_HDR := $(wildcard firmware/ports/linux/*.h)

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 
+from codegen.inputs.protocol import ProtocolError
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
 from hil import vm
 from hil.can import interface
@@ -276,7 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
     try:
         return sub(args, argv)
-    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError) as exc:
+    except (UsageError, VehicleFileError, ProtocolError, RoadError, DesignError, SensorError,
+            RunError) as exc:
         print(f"python -m hil {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (RuntimeError, OSError, ArithmeticError) as exc:

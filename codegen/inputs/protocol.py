@@ -1,16 +1,28 @@
-"""The CAN database as the controller sees it: raw scales and limits, checked against the vehicle.
+"""The CAN database, read here and nowhere else: frames, raw scales and limits, status constants.
 
-The fixed-point tables take their input and output scales from the DBC (one raw count of
-``SuspDefl`` is 1e-5 m, …), so the DBC and the vehicle file must agree: each sensor's full-scale
-range equals its signal's [min, max], the sensor frame's GenMsgCycleTime equals the sample period,
-and ``Force``'s range equals ±Fmax, an integer number of counts. A disagreement raises
-:class:`ProtocolError` naming the vehicle field and the DBC frame.signal.
+Every part that needs the DBC (codegen, the bench, the test tools) goes through this module, so
+the file is parsed and checked in one place and a bad DBC gets one kind of error,
+:class:`ProtocolError`, naming the file and the frame or signal at fault.
+
+:func:`load_database` checks what every user relies on: the three frames with the signals the
+bench and the firmware use, 8 bytes each (the E2E CRC covers bytes 1..7), the ``EcuMode`` value
+table (the ECU modes) and the ``FaultFlags`` value table (one single-bit value per fault kind).
+
+:func:`load_protocol` adds the controller's view, checked against the vehicle file. The fixed-point
+tables take their input and output scales from the DBC (one raw count of ``SuspDefl`` is 1e-5 m,
+…), so the DBC and the vehicle file must agree: each sensor's full-scale range equals its signal's
+[min, max], the sensor frame's GenMsgCycleTime equals the sample period, and ``Force``'s range
+equals ±Fmax, an integer number of counts. The status period in control steps is EcuStatus's
+GenMsgCycleTime over SensorFrame's, a whole number. A disagreement raises :class:`ProtocolError`
+naming the vehicle field and the DBC frame.signal.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,16 +31,38 @@ import cantools
 from codegen.inputs.vehicle import Vehicle
 
 DEFAULT_DBC = Path(__file__).resolve().parents[2] / "firmware" / "protocol" / "suspension.dbc"
-SENSOR_FRAME, FORCE_FRAME, FORCE_SIGNAL = "SensorFrame", "ForceCmd", "Force"
+SENSOR_FRAME, FORCE_FRAME, STATUS_FRAME = "SensorFrame", "ForceCmd", "EcuStatus"
+FORCE_SIGNAL, MODE_SIGNAL, FAULT_SIGNAL = "Force", "EcuMode", "FaultFlags"
+FRAME_BYTES = 8
+# Frame -> the signals the firmware and the bench rely on.
+FRAME_SIGNALS = {
+    SENSOR_FRAME: ("SensorCRC", "SensorCounter", "SuspDefl", "BodyAcc"),
+    FORCE_FRAME: ("ForceCRC", "ForceCounter", "SensorCounterEcho", FORCE_SIGNAL),
+    STATUS_FRAME: ("StatusCRC", "StatusCounter", MODE_SIGNAL, FAULT_SIGNAL, "RejectedFrames",
+                   "MissedFrames", "Overruns"),
+}
+_C_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")   # value names become C macro suffixes
 
 
 class ProtocolError(ValueError):
-    """The DBC cannot be read or disagrees with the vehicle file; the message names both sides."""
+    """The DBC cannot be read, lacks what its users need or disagrees with the vehicle file; the
+    message names the file and the frame, signal or field at fault."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame's identity and timing as the firmware needs them."""
+
+    name: str
+    frame_id: int
+    length: int
+    cycle_ms: int
 
 
 @dataclass(frozen=True)
 class Protocol:
-    """Raw scales and limits of the controller's inputs and output, from the DBC."""
+    """Raw scales and limits of the controller's inputs and output and the protocol constants,
+    from the DBC."""
 
     path: Path
     sha256: str
@@ -37,6 +71,97 @@ class Protocol:
     input_limit_raw: int               # inputs are any value of their signed signal (2^(len−1))
     force_scale: float
     force_limit_raw: int
+    frames: tuple[Frame, ...]          # SensorFrame, ForceCmd, EcuStatus
+    status_period_steps: int           # control steps between EcuStatus frames
+    modes: dict[int, str]              # EcuMode value -> name
+    fault_bits: dict[int, str]         # FaultFlags bit number -> name
+
+
+@functools.lru_cache(maxsize=8)
+def _parse(text: str) -> cantools.database.can.Database:
+    return cantools.database.load_string(text, database_format="dbc")
+
+
+def _read(path: Path) -> tuple[bytes, cantools.database.can.Database]:
+    """The DBC's bytes and its parsed database (parsed once per content)."""
+    try:
+        data = path.read_bytes()
+        text = data.decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"{path}: cannot read DBC: {exc}") from exc
+    try:
+        db = _parse(text)
+    except Exception as exc:  # cantools raises its own parse errors with line information
+        raise ProtocolError(f"{path}: DBC parse error: {exc}") from exc
+    _check_frames(path, db)
+    return data, db
+
+
+def _check_frames(path: Path, db) -> None:
+    for name, signals in FRAME_SIGNALS.items():
+        try:
+            message = db.get_message_by_name(name)
+        except KeyError:
+            raise ProtocolError(f"{path.name}: frame {name} is missing") from None
+        if message.length != FRAME_BYTES or message.is_extended_frame:
+            raise ProtocolError(f"{path.name}: frame {name} must be a standard-id frame of "
+                                f"{FRAME_BYTES} bytes, is {message.length} bytes"
+                                f"{' extended' if message.is_extended_frame else ''}")
+        have = {s.name for s in message.signals}
+        for signal in signals:
+            if signal not in have:
+                raise ProtocolError(f"{path.name}: frame {name} has no signal {signal}")
+    ecu_modes(db, path)
+    fault_bits(db, path)
+
+
+def _value_table(db, signal: str, path: Path | None) -> tuple[object, dict[int, str]]:
+    where = f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{signal}"
+    sig = db.get_message_by_name(STATUS_FRAME).get_signal_by_name(signal)
+    if not sig.choices:
+        raise ProtocolError(f"{where}: needs a value table (VAL_ line)")
+    table = {int(v): str(n) for v, n in sig.choices.items()}
+    for value, name in table.items():
+        if not _C_NAME.match(name):
+            raise ProtocolError(f"{where}: value {value} name {name!r} must be upper case "
+                                f"letters, digits and _ (it becomes a C constant)")
+    if len(set(table.values())) != len(table):
+        raise ProtocolError(f"{where}: value names must be unique")
+    return sig, table
+
+
+def load_database(path: str | Path = DEFAULT_DBC) -> cantools.database.can.Database:
+    """The parsed DBC, checked for the frames, signals and value tables its users need.
+
+    Raises
+    ------
+    ProtocolError
+        The file is missing or unreadable, or lacks a frame, signal or value table.
+    """
+    return _read(Path(path))[1]
+
+
+def ecu_modes(db, path: Path | None = None) -> dict[int, str]:
+    """EcuMode value -> name, from the signal's value table; every value fits the signal."""
+    sig, table = _value_table(db, MODE_SIGNAL, path)
+    for value, name in table.items():
+        if not 0 <= value < 1 << sig.length:
+            raise ProtocolError(f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{MODE_SIGNAL} "
+                                f"value {value} ({name}) does not fit {sig.length} bits")
+    return dict(sorted(table.items()))
+
+
+def fault_bits(db, path: Path | None = None) -> dict[int, str]:
+    """FaultFlags bit number b -> name, from the value table's single-bit values 2^b."""
+    sig, table = _value_table(db, FAULT_SIGNAL, path)
+    bits = {}
+    for value, name in table.items():
+        if value <= 0 or value & (value - 1) or value >= 1 << sig.length:
+            raise ProtocolError(f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{FAULT_SIGNAL} "
+                                f"value {value} ({name}) must be one bit of the "
+                                f"{sig.length}-bit signal")
+        bits[value.bit_length() - 1] = name
+    return dict(sorted(bits.items()))
 
 
 def _rel_equal(a: float, b: float) -> bool:
@@ -44,15 +169,10 @@ def _rel_equal(a: float, b: float) -> bool:
 
 
 def load_protocol(vehicle: Vehicle, path: str | Path = DEFAULT_DBC) -> Protocol:
-    """Read the DBC, check it against ``vehicle`` and return the controller's raw scales."""
+    """Read the DBC, check it against ``vehicle`` and return the controller's raw scales and
+    the protocol constants the firmware is built with."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-        db = cantools.database.load_string(data.decode("utf-8"), database_format="dbc")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProtocolError(f"{path}: cannot read DBC: {exc}") from exc
-    except Exception as exc:  # cantools raises its own parse errors with line information
-        raise ProtocolError(f"{path}: DBC parse error: {exc}") from exc
+    data, db = _read(path)
     name = path.name
     vname = vehicle.path.name
 
@@ -110,5 +230,12 @@ def load_protocol(vehicle: Vehicle, path: str | Path = DEFAULT_DBC) -> Protocol:
         raise ProtocolError(f"{vname}: [limits] max_force_N = {vehicle.f_max:g} is not a whole "
                             f"number of {name} {FORCE_FRAME}.{FORCE_SIGNAL} counts "
                             f"({f.scale:g} N) within the signal")
+    frames = tuple(Frame(m.name, m.frame_id, m.length, int(m.cycle_time or 0))
+                   for m in map(message, FRAME_SIGNALS))
+    status = message(STATUS_FRAME).cycle_time
+    if not status or status % cycle:
+        raise ProtocolError(f"{name}: {STATUS_FRAME} GenMsgCycleTime = {status or 0} ms must be "
+                            f"a positive whole multiple of {SENSOR_FRAME}'s {cycle} ms")
     return Protocol(path, hashlib.sha256(data).hexdigest(), db, (scales[0], scales[1]),
-                    limit_raw, float(f.scale), int(round(force_limit)))
+                    limit_raw, float(f.scale), int(round(force_limit)), frames,
+                    int(status // cycle), ecu_modes(db, path), fault_bits(db, path))

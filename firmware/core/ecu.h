@@ -13,7 +13,7 @@
 #include "hal.h"
 #include "supervisor.h"
 
-#define ECU_STATUS_PERIOD 10u       /* control steps between EcuStatus frames */
+#define ECU_STATUS_PERIOD PROTO_STATUS_PERIOD_STEPS /* control steps between EcuStatus frames */
 #define ECU_FAILSAFE_RAMP_US 20000u /* force reaches zero within this after a fault */
 #define ECU_MAX_FRAMES_PER_TICK 16u /* periodic mode: frames drained per tick (bounds the step) */
 #define ECU_NUM_INPUTS 2u           /* y = [SuspDefl, BodyAcc] raw */

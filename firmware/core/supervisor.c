@@ -1,5 +1,15 @@
 #include "supervisor.h"
 
+/* C99 compile-time checks (negative array size on failure) that the state machine covers the
+ * DBC's value tables: every EcuMode value is one of its four modes, every FaultFlags bit is one
+ * it raises, and the flags fit the uint8_t it keeps them in. A mode or fault kind added to the
+ * DBC stops the build here until the supervisor handles it. */
+typedef char sup_modes_are_the_dbc_modes[(PROTO_ECU_MODE_COUNT == 4u) ? 1 : -1];
+typedef char sup_raises_every_dbc_fault[((SUP_FAULT_SENSOR_TIMEOUT | SUP_FAULT_CRC | SUP_FAULT_SEQUENCE
+                                          | SUP_FAULT_RANGE | SUP_FAULT_OVERRUN | SUP_FAULT_REPEATED)
+                                         == PROTO_FAULT_ALL) ? 1 : -1];
+typedef char sup_faults_fit_uint8[(PROTO_FAULT_ALL <= UINT8_MAX) ? 1 : -1];
+
 static uint16_t add_sat16(uint16_t a, unsigned n)
 {
     const unsigned sum = (unsigned)a + n;

@@ -16,17 +16,23 @@
 #include <stdint.h>
 
 #include "e2e.h"
+#include "protocol_constants.h"
 
-/* Values of the EcuStatus.EcuMode signal. */
-typedef enum { SUP_INIT = 0, SUP_ACTIVE = 1, SUP_FAILSAFE = 2, SUP_RECOVERY = 3 } sup_mode_t;
+/* Values of the EcuStatus.EcuMode signal: the DBC's value table (generated). */
+typedef enum {
+    SUP_INIT = PROTO_ECU_MODE_INIT,
+    SUP_ACTIVE = PROTO_ECU_MODE_ACTIVE,
+    SUP_FAILSAFE = PROTO_ECU_MODE_FAILSAFE,
+    SUP_RECOVERY = PROTO_ECU_MODE_RECOVERY
+} sup_mode_t;
 
-/* Bits of the EcuStatus.FaultFlags signal (firmware/protocol/suspension.dbc). */
-#define SUP_FAULT_SENSOR_TIMEOUT 0x01u
-#define SUP_FAULT_CRC            0x02u
-#define SUP_FAULT_SEQUENCE       0x04u
-#define SUP_FAULT_RANGE          0x08u
-#define SUP_FAULT_OVERRUN        0x10u
-#define SUP_FAULT_REPEATED       0x20u
+/* Bits of the EcuStatus.FaultFlags signal: the DBC's value table (generated). */
+#define SUP_FAULT_SENSOR_TIMEOUT PROTO_FAULT_SENSOR_TIMEOUT
+#define SUP_FAULT_CRC            PROTO_FAULT_CRC_ERRORS
+#define SUP_FAULT_SEQUENCE       PROTO_FAULT_SEQUENCE_ERRORS
+#define SUP_FAULT_RANGE          PROTO_FAULT_SIGNAL_OUT_OF_RANGE
+#define SUP_FAULT_OVERRUN        PROTO_FAULT_LOOP_OVERRUN
+#define SUP_FAULT_REPEATED       PROTO_FAULT_REPEATED_FRAMES
 
 #define SUP_MISSING_LIMIT 3u    /* consecutive periods without a usable sample -> fail-safe */
 #define SUP_ERROR_WINDOW 16u    /* frames in the CRC / repeated-frame history */

@@ -1,8 +1,9 @@
 """The bench's CAN link to the firmware: SocketCAN via python-can, frames coded by cantools.
 
-Frames come from ``firmware/protocol/suspension.dbc`` (docs/architecture.md, "CAN protocol"):
-``SensorFrame`` 0x100 (bench -> ECU), ``ForceCmd`` 0x200 (ECU -> bench, one per sensor frame,
-carrying ``SensorCounterEcho``) and ``EcuStatus`` 0x300 (ECU, every 10 periods). Every frame is
+Frames come from ``firmware/protocol/suspension.dbc`` through :mod:`codegen.inputs.protocol`
+(docs/architecture.md, "CAN protocol"): ``SensorFrame`` (bench -> ECU), ``ForceCmd`` (ECU ->
+bench, one per sensor frame, carrying ``SensorCounterEcho``) and ``EcuStatus`` (ECU, mode and
+fault flags named by the DBC's value tables, every 10 periods). Every frame is
 E2E-protected (:mod:`hil.can.e2e`); the bench stamps what it sends and checks what it receives.
 
 Two ways to run a step:
@@ -31,54 +32,18 @@ from pathlib import Path
 import can
 import cantools
 
+from codegen.inputs.protocol import (
+    FORCE_FRAME,
+    SENSOR_FRAME,
+    STATUS_FRAME,
+    fault_bits,
+    load_database,
+)
 from hil.can.e2e import E2EReceiver, E2ESender, E2EStatus
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.interface import BusError, can_interfaces
 
-REPO = Path(__file__).resolve().parents[2]
-DBC_PATH = REPO / "firmware" / "protocol" / "suspension.dbc"
 LOCKSTEP_ECU_TIMEOUT_MS = 10_000
-
-SENSOR_FRAME, FORCE_CMD, ECU_STATUS = "SensorFrame", "ForceCmd", "EcuStatus"
-# Frame -> (CAN id, signals the bench relies on), checked against the DBC on load.
-EXPECTED_FRAMES = {
-    SENSOR_FRAME: (0x100, ("SensorCRC", "SensorCounter", "SuspDefl", "BodyAcc")),
-    FORCE_CMD: (0x200, ("ForceCRC", "ForceCounter", "SensorCounterEcho", "Force")),
-    ECU_STATUS: (0x300, ("StatusCRC", "StatusCounter", "EcuMode", "FaultFlags",
-                         "RejectedFrames", "MissedFrames", "Overruns")),
-}
-# EcuStatus.FaultFlags bit -> meaning (DBC comment of the signal).
-FAULT_BITS = {0: "sensor_timeout", 1: "crc_errors", 2: "sequence_errors",
-              3: "signal_out_of_range", 4: "loop_overrun", 5: "repeated_frames"}
-
-
-class ProtocolError(RuntimeError):
-    """The DBC does not define the frames and signals the bench needs; names the frame/signal."""
-
-
-# --------------------------------------------------------------------------------------------
-# Frames
-
-
-def load_protocol(dbc_path: Path = DBC_PATH) -> cantools.database.Database:
-    """Load the DBC and check it has the frames, ids and signals in ``EXPECTED_FRAMES``."""
-    try:
-        db = cantools.database.load_file(str(dbc_path))
-    except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
-        raise ProtocolError(f"{dbc_path}: cannot load the CAN database: {exc}") from exc
-    for name, (frame_id, signals) in EXPECTED_FRAMES.items():
-        try:
-            message = db.get_message_by_name(name)
-        except KeyError:
-            raise ProtocolError(f"{dbc_path}: frame {name} is missing") from None
-        if message.frame_id != frame_id or message.length != 8:
-            raise ProtocolError(f"{dbc_path}: frame {name} must be id {frame_id:#x} with 8 bytes, "
-                                f"is {message.frame_id:#x} with {message.length}")
-        have = {s.name for s in message.signals}
-        for signal in signals:
-            if signal not in have:
-                raise ProtocolError(f"{dbc_path}: frame {name} has no signal {signal}")
-    return db
 
 
 @dataclass(frozen=True)
@@ -136,10 +101,11 @@ class FirmwareLink:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
-        self.db = db if db is not None else load_protocol()
+        self.db = db if db is not None else load_database()
         self.sensor_msg = self.db.get_message_by_name(SENSOR_FRAME)
-        self.force_msg = self.db.get_message_by_name(FORCE_CMD)
-        self.status_msg = self.db.get_message_by_name(ECU_STATUS)
+        self.force_msg = self.db.get_message_by_name(FORCE_FRAME)
+        self.status_msg = self.db.get_message_by_name(STATUS_FRAME)
+        self.fault_bits = fault_bits(self.db)
         self.bus, self.iface, self.log_writer = bus, iface, log_writer
         self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
         self.sender = E2ESender(self.sensor_msg.frame_id)
@@ -197,7 +163,8 @@ class FirmwareLink:
             mode=str(self.status_msg.get_signal_by_name("EcuMode").choices.get(mode_raw,
                                                                                mode_raw)),
             fault_flags=flags,
-            faults=tuple(name for bit, name in FAULT_BITS.items() if flags >> bit & 1),
+            faults=tuple(name.lower() for bit, name in self.fault_bits.items()
+                         if flags >> bit & 1),
             rejected_frames=int(values["RejectedFrames"]),
             missed_frames=int(values["MissedFrames"]),
             overruns=int(values["Overruns"]),
@@ -343,7 +310,7 @@ def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
     if iface not in can_interfaces():
         raise BusError(f"interface {iface}: no such CAN interface here; see resolve_bus()")
     filters = [{"can_id": db.get_message_by_name(name).frame_id, "can_mask": 0x7FF,
-                "extended": False} for name in (FORCE_CMD, ECU_STATUS)]
+                "extended": False} for name in (FORCE_FRAME, STATUS_FRAME)]
     return can.Bus(interface="socketcan", channel=iface, can_filters=filters,
                    receive_own_messages=False)
 
@@ -365,7 +332,7 @@ def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
     """
     log_path = Path(log_path)
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    db = load_protocol()
+    db = load_database()
     bus = open_bus(iface, db)  # before the ECU starts: no answer can precede our socket
     try:
         writer = can.Logger(str(log_path))

@@ -13,32 +13,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 
-import cantools
 import numpy as np
 
+from codegen.inputs.protocol import DEFAULT_DBC, SENSOR_FRAME, load_database
 from codegen.inputs.vehicle import Sensor, Vehicle
-
-DBC_PATH = Path(__file__).resolve().parents[2] / "firmware" / "protocol" / "suspension.dbc"
-SENSOR_FRAME = "SensorFrame"
 
 
 class SensorError(ValueError):
     """A sensor that does not fit its DBC signal; the message names the field or signal."""
-
-
-@cache
-def _sensor_frame(dbc_path: Path):
-    try:
-        db = cantools.database.load_file(str(dbc_path))
-    except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
-        raise SensorError(f"{dbc_path}: cannot load CAN database: {exc}") from exc
-    try:
-        return db.get_message_by_name(SENSOR_FRAME)
-    except KeyError:
-        raise SensorError(f"{dbc_path}: no message {SENSOR_FRAME}") from None
 
 
 @dataclass(frozen=True)
@@ -55,13 +39,13 @@ class SensorModel:
 
     @classmethod
     def from_vehicle(cls, sensor: Sensor, field: str, bias: float = 0.0,
-                     dbc_path: Path = DBC_PATH) -> SensorModel:
+                     dbc_path: Path = DEFAULT_DBC) -> SensorModel:
         """Build from a vehicle-file sensor and its DBC signal.
 
         ``field`` is the vehicle-file section, used in messages. The full scale must lie within the
         signal's physical range, and the signal must be an unscaled-offset integer field.
         """
-        frame = _sensor_frame(Path(dbc_path))
+        frame = load_database(dbc_path).get_message_by_name(SENSOR_FRAME)
         try:
             sig = frame.get_signal_by_name(sensor.dbc_signal)
         except KeyError:

@@ -91,7 +91,8 @@ def test_write_then_check_then_stale(tmp_path, capsys, reuse_design):
     args = ["--out", str(out), "--build-dir", str(build), "--quiet"]
     assert cli.main(args) == 0
     assert sorted(p.name for p in out.iterdir()) == ["controller_tables.c", "controller_tables.h",
-                                                     "suspension.c", "suspension.h"]
+                                                     "protocol_constants.h", "suspension.c",
+                                                     "suspension.h"]
     assert cli.main([*args, "--check"]) == 0
     (out / "suspension.h").write_text("edited\n")
     (build / "design.json").unlink()

@@ -1,20 +1,35 @@
 """Emission: deterministic text, compiling C that holds exactly the tables, stale detection,
-DBC/vehicle consistency checks."""
+the byte-for-byte golden of a fixed fixture, DBC/vehicle consistency checks."""
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
-from codegen.inputs.protocol import DEFAULT_DBC, ProtocolError, load_protocol
+from codegen.files import write_text_atomic
+from codegen.implement.fixedpoint import INT32_MIN, Bounds, FixedTables
+from codegen.inputs.protocol import (
+    DEFAULT_DBC,
+    ProtocolError,
+    ecu_modes,
+    fault_bits,
+    load_database,
+    load_protocol,
+)
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, load_vehicle, parse_vehicle
 from codegen.output import emit
 
 REPO = Path(__file__).resolve().parents[2]
+FIXTURE = Path(__file__).resolve().parent / "data" / "emit"
+# EMIT_GOLDEN_UPDATE=1 rewrites the expected files from the emitter (then review the diff).
+UPDATE_GOLDEN = os.environ.get("EMIT_GOLDEN_UPDATE") == "1"
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Werror"]
 DATE = re.compile(r"\b(Mon|Tue|Wed|Thu|Fri|Sat|Sun) (Jan|Feb|Mar|Apr|May|Jun|Jul|Aug|Sep|Oct|Nov|"
                   r"Dec)\b|\d{2}:\d{2}:\d{2}|\b20\d\d-\d\d-\d\d\b")
@@ -28,7 +43,7 @@ def files(paper_result):
 def test_render_is_deterministic_and_has_no_timestamp(paper_result, files):
     assert emit.render(paper_result) == files
     assert set(files) == {"controller_tables.h", "controller_tables.c", "suspension.h",
-                          "suspension.c"}
+                          "suspension.c", "protocol_constants.h"}
     for name, text in files.items():
         assert not DATE.search(text), name
         assert text.startswith("/* " + emit.BANNER_MARK), name
@@ -176,3 +191,109 @@ def test_failed_write_leaves_previous_output_untouched(files, tmp_path, monkeypa
         emit.write(out, changed)
     monkeypatch.undo()
     assert {p.name: p.read_text() for p in out.iterdir()} == before   # no temp left either
+
+
+# ---- protocol constants ---------------------------------------------------------------------
+
+
+def test_protocol_constants_come_from_the_dbc(paper_result, files):
+    p = paper_result.protocol
+    assert p.status_period_steps == 10
+    assert p.modes == {0: "INIT", 1: "ACTIVE", 2: "FAILSAFE", 3: "RECOVERY"}
+    assert p.fault_bits == {0: "SENSOR_TIMEOUT", 1: "CRC_ERRORS", 2: "SEQUENCE_ERRORS",
+                            3: "SIGNAL_OUT_OF_RANGE", 4: "LOOP_OVERRUN", 5: "REPEATED_FRAMES"}
+    h = files["protocol_constants.h"]
+    for line in ("#define PROTO_SENSOR_FRAME_ID 0x100u", "#define PROTO_ECU_STATUS_DLC 8u",
+                 "#define PROTO_ECU_STATUS_CYCLE_MS 10u", "#define PROTO_STATUS_PERIOD_STEPS 10u",
+                 "#define PROTO_ECU_MODE_FAILSAFE 2u", "#define PROTO_ECU_MODE_COUNT 4u",
+                 "#define PROTO_FAULT_LOOP_OVERRUN 0x10u", "#define PROTO_FAULT_ALL 0x3Fu"):
+        assert line + "\n" in h or line + " " in h, line
+
+
+def edited_dbc(tmp_path: Path, old: str, new: str) -> Path:
+    text = DEFAULT_DBC.read_text()
+    assert old in text
+    path = tmp_path / "edited.dbc"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ('16 "LOOP_OVERRUN"', '48 "LOOP_OVERRUN"', r"value 48 \(LOOP_OVERRUN\) must be one bit"),
+    ('16 "LOOP_OVERRUN"', '256 "LOOP_OVERRUN"', r"FaultFlags value 256 .* one bit of the 8-bit"),
+    ('16 "LOOP_OVERRUN"', '16 "loop overrun"', r"FaultFlags: value 16 name 'loop overrun'"),
+    ('16 "LOOP_OVERRUN"', '16 "CRC_ERRORS"', r"FaultFlags: value names must be unique"),
+    ('VAL_ 768 EcuMode 0 "INIT" 1 "ACTIVE" 2 "FAILSAFE" 3 "RECOVERY" ;', "",
+     r"EcuStatus.EcuMode: needs a value table"),
+    ('3 "RECOVERY"', '16 "RECOVERY"', r"EcuMode value 16 \(RECOVERY\) does not fit 4 bits"),
+    ("BO_ 768 EcuStatus: 8 ECU", "BO_ 768 EcuStatus: 12 ECU", r"must be .* 8 bytes, is 12"),
+])
+def test_bad_value_tables_and_frames_are_refused(tmp_path, old, new, message):
+    with pytest.raises(ProtocolError, match=message):
+        load_database(edited_dbc(tmp_path, old, new))
+
+
+def test_status_period_must_be_whole_control_steps(tmp_path):
+    dbc = edited_dbc(tmp_path, 'BO_ 768 10;', 'BO_ 768 0;')
+    with pytest.raises(ProtocolError, match="EcuStatus GenMsgCycleTime = 0 ms must be a positive"):
+        load_protocol(load_vehicle(), dbc)
+
+
+def test_value_tables_are_read_from_the_database():
+    db = load_database()
+    assert ecu_modes(db)[2] == "FAILSAFE" and fault_bits(db)[5] == "REPEATED_FRAMES"
+    assert load_database() is db    # parsed once per content
+
+
+# ---- emitter golden: a fixed fixture, no design run -------------------------------------------
+
+
+def fixture_result() -> SimpleNamespace:
+    """What emit.render reads of a pipeline Result: a tiny nx = 2 controller with hand-made tables
+    and a fixture DBC with other ids, scales, periods and value tables than the vehicle's."""
+    sensor = SimpleNamespace
+    vehicle = SimpleNamespace(
+        path=Path("fixture.toml"), sha256=hashlib.sha256(b"emitter fixture").hexdigest(),
+        sample_rate_hz=500.0, f_max=2000.0,
+        deflection_sensor=sensor(dbc_signal="SuspDefl", full_scale=0.2),
+        acceleration_sensor=sensor(dbc_signal="BodyAcc", full_scale=50.0))
+    proto = load_protocol(vehicle, FIXTURE / "fixture.dbc")
+    tables = FixedTables(
+        nx=2, ny=2, out_coef=(123456789, -98765432, 4321, INT32_MIN), out_shift=30,
+        state_coef=((1073741824, -5, 17, -17, 2147483647), (0, 536870912, -1, 1, -2)),
+        state_shift=(30, 12), force_limit_raw=proto.force_limit_raw,
+        input_scale=proto.input_scale, force_scale=proto.force_scale,
+        state_scale=(2.0 ** -20, 2.0 ** -24),
+        bounds=Bounds(state=(1000000, 2000000), out_acc=123456789012, state_acc=(7, 8)))
+    proof = SimpleNamespace(state_headroom_bits=(11.07, 10.07), acc_headroom_bits=26.5)
+    quantized = SimpleNamespace(tables=tables, proof=proof, realization="modal")
+    return SimpleNamespace(vehicle=vehicle, protocol=proto, quantized=quantized,
+                           firmware_controller="c1", promise_N=1.25)
+
+
+def test_emitter_output_is_byte_for_byte_the_committed_golden():
+    """Every emitted file of the fixture equals tests/codegen/data/emit/<name>.golden (refresh:
+    EMIT_GOLDEN_UPDATE=1)."""
+    files = emit.render(fixture_result())
+    expected = {p.name.removesuffix(".golden"): p for p in FIXTURE.glob("*.golden")}
+    if UPDATE_GOLDEN:
+        for old in set(expected) - set(files):
+            expected[old].unlink()
+        for name, text in files.items():
+            write_text_atomic(FIXTURE / f"{name}.golden", text)
+        pytest.skip("EMIT_GOLDEN_UPDATE=1: expected files rewritten")
+    assert sorted(expected) == sorted(files), "emitted files differ from the committed set"
+    for name, text in files.items():
+        assert text.encode() == expected[name].read_bytes(), (
+            f"{name} differs from {expected[name]}; if intended, rerun with EMIT_GOLDEN_UPDATE=1")
+
+
+def test_emitter_golden_catches_a_changed_emitter(monkeypatch):
+    """The golden comparison sees a one-character change of any emitted part."""
+    golden = (FIXTURE / "controller_tables.c.golden").read_text()
+    monkeypatch.setattr(emit, "_c_int", lambda v: str(v) + " ")
+    assert emit.render(fixture_result())["controller_tables.c"] != golden
+    monkeypatch.undo()
+    constants = (FIXTURE / "protocol_constants.h.golden").read_text()
+    monkeypatch.setattr(emit, "_macro", lambda name: name.upper())
+    assert emit.render(fixture_result())["protocol_constants.h"] != constants

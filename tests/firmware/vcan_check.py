@@ -20,12 +20,11 @@ import sys
 import time
 from pathlib import Path
 
-import cantools
-
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import E2EReceiver, E2EStatus, protect
 
 ROOT = Path(__file__).resolve().parents[2]
-DBC = cantools.database.load_file(str(ROOT / "firmware" / "protocol" / "suspension.dbc"))
+DBC = load_database()
 TIMEOUT_MS = 3000  # above the time cansend takes to start under TCG
 SENSOR, FORCE, STATUS = (DBC.get_message_by_name(n) for n in ("SensorFrame", "ForceCmd",
                                                                "EcuStatus"))

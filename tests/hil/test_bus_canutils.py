@@ -10,9 +10,9 @@ import time
 import pytest
 from cantools.logreader import Parser
 
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import E2EReceiver, E2EStatus, protect
 from hil.can.ecu_process import EcuProcess, can_receivers
-from hil.can.link import load_protocol
 
 FRAMES = 12
 
@@ -25,7 +25,7 @@ def sensor_frame_hex(db, counter: int, defl_m: float, acc_m_s2: float) -> str:
 
 @pytest.mark.bus
 def test_cansend_drives_the_ecu_and_candump_shows_its_frames(can_iface, ecu_binary, tmp_path):
-    db = load_protocol()
+    db = load_database()
     with EcuProcess(can_iface, log_path=tmp_path / "ecu.log", binary=ecu_binary,
                     timeout_ms=60_000):
         before = can_receivers(can_iface)

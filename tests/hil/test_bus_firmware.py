@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from cantools.logreader import Parser
 
+from codegen.inputs.protocol import DEFAULT_DBC, load_database
 from hil.can.e2e import frame_crc
-from hil.can.link import DBC_PATH, firmware_link, load_protocol
+from hil.can.link import firmware_link
 from hil.sim import scenarios
 from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
 from hil.sim.run import run_scenario
@@ -66,7 +67,7 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     assert result["reference"]["rel_err"] <= REL_ERR_LIMIT, result["reference"]
 
     # The log has every frame, in candump format, and cantools reads it back.
-    db = load_protocol()
+    db = load_database()
     parsed = [frame for _, frame in Parser(log.open()).iterlines() if frame is not None]
     assert len(parsed) == 2 * n + n_status
     forces = [f for f in parsed if f.frame_id == 0x200]
@@ -74,7 +75,7 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
     with np.load(out / "trace.npz") as trace:
         assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
-    decoded = subprocess.run(["cantools", "decode", str(DBC_PATH)], stdin=log.open(),
+    decoded = subprocess.run(["cantools", "decode", str(DEFAULT_DBC)], stdin=log.open(),
                              capture_output=True, text=True, check=True).stdout
     assert decoded.count("ForceCmd(") == n and decoded.count("EcuStatus(") == n_status
 

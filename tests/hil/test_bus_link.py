@@ -17,8 +17,9 @@ import can
 import pytest
 from cantools.logreader import Parser
 
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import E2ESender, frame_crc
-from hil.can.link import FirmwareLink, load_protocol
+from hil.can.link import FirmwareLink
 
 SENSOR, FORCE, STATUS = 0x100, 0x200, 0x300
 
@@ -75,7 +76,7 @@ def make_link(tmp_path):
         peer.start()
         bus = can.Bus(interface="virtual", channel=channel)
         link = FirmwareLink(bus, channel, can.Logger(str(tmp_path / log)), realtime=realtime,
-                            timeout_s=timeout_s, period_s=period_s, db=load_protocol())
+                            timeout_s=timeout_s, period_s=period_s, db=load_database())
         made.append((peer, link))
         return link, peer
 
@@ -171,7 +172,7 @@ def test_ecu_status_is_decoded_and_checked(make_link):
 
 def test_sensor_frames_carry_e2e_and_dbc_scaling(make_link, tmp_path):
     link, _ = make_link(echo_defl)
-    db = load_protocol()
+    db = load_database()
     link.step(-0.01234, 3.456)
     link.step(0.1, -40.0)
     link.close()

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from codegen.inputs.protocol import DEFAULT_DBC, ProtocolError, load_database
 from hil import vm
-from hil.can import ecu_process, interface, link
+from hil.can import ecu_process, interface
 from hil.can.ecu_process import EcuProcess, EcuProcessError
 from hil.can.interface import BusError, resolve_bus
-from hil.can.link import ProtocolError, load_protocol
 
 
 def fake_net(tmp_path: Path, devices: dict[str, tuple[int, int]]) -> Path:
@@ -61,17 +61,17 @@ def test_auto_falls_back_to_vm_then_says_what_to_install(tmp_path, monkeypatch):
 
 
 def test_protocol_check_names_the_missing_frame_and_signal(tmp_path):
-    dbc = (link.DBC_PATH).read_text()
+    dbc = DEFAULT_DBC.read_text()
     broken = tmp_path / "no_status.dbc"
-    broken.write_text(dbc.replace("768", "769"))
-    with pytest.raises(ProtocolError, match="EcuStatus must be id 0x300"):
-        load_protocol(broken)
+    broken.write_text(dbc.replace(" EcuStatus: ", " EcuState: "))
+    with pytest.raises(ProtocolError, match="no_status.dbc: frame EcuStatus is missing"):
+        load_database(broken)
     renamed = tmp_path / "renamed.dbc"
     renamed.write_text(dbc.replace("SG_ SensorCounterEcho ", "SG_ Echo "))
     with pytest.raises(ProtocolError, match="ForceCmd has no signal SensorCounterEcho"):
-        load_protocol(renamed)
-    with pytest.raises(ProtocolError, match="cannot load"):
-        load_protocol(tmp_path / "absent.dbc")
+        load_database(renamed)
+    with pytest.raises(ProtocolError, match="absent.dbc: cannot read DBC"):
+        load_database(tmp_path / "absent.dbc")
 
 
 # ---- hil.vm ------------------------------------------------------------------------------------
