@@ -13,7 +13,7 @@ BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
-.PHONY: help system-deps venv demo test lint bench bench-design clean
+.PHONY: help system-deps venv demo test test-layout lint clean
 # Keep intermediate objects: the pattern-rule chains would otherwise delete them after each build.
 .SECONDARY:
 
@@ -43,6 +43,7 @@ include codegen/codegen.mk
 include firmware/firmware.mk
 include hil/hil.mk
 include hil/sim.mk
+include bench/bench.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 demo: system-deps $(VENV_STAMP) regen firmware design-json
@@ -51,18 +52,12 @@ demo: system-deps $(VENV_STAMP) regen firmware design-json
 lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check codegen hil bench tests firmware/ports/cortex-m4
 
-test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
+test: system-deps lint test-layout regen-check test-codegen test-firmware cross-test test-hil
 	@echo "make test: all suites passed"
 
-# Each part writes build/bench/<part>.json; results.json is their union, keyed by part.
-bench: $(VENV_STAMP) bench-design bench-codegen bench-firmware bench-cross bench-hil bench-sim
-	$(PY) -c 'import json, pathlib; d = pathlib.Path("$(BUILD)/bench"); \
-	parts = {p.stem: json.loads(p.read_text()) for p in sorted(d.glob("*.json")) if p.name != "results.json"}; \
-	(d / "results.json").write_text(json.dumps(parts, indent=2, sort_keys=True) + "\n"); print(json.dumps(parts, indent=2))'
-	@echo "make bench: figures in build/bench/results.json"
-
-bench-design: $(VENV_STAMP)
-	$(PY) -m bench.design --vehicle $(VEHICLE) --out $(BUILD)/bench/design.json
+# Package layout (no import cycle, stages in data-flow order) and the bench merge: milliseconds.
+test-layout: $(VENV_STAMP)
+	$(PY) -m pytest -q tests/test_imports.py tests/bench
 
 clean:
 	rm -rf build

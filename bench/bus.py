@@ -15,7 +15,6 @@ VM, TCG or KVM, kernel) is recorded with the figures: they mean nothing without 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -23,6 +22,8 @@ import sys
 import time
 from pathlib import Path
 
+from codegen.files import write_json
+from codegen.inputs.protocol import ProtocolError
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, load_vehicle
 from hil.can.ecu_process import DEFAULT_BINARY
 from hil.can.link import firmware_link
@@ -85,13 +86,10 @@ def main(argv: list[str] | None = None) -> int:
             "lockstep": run(args.iface, args.steps, False, period_s, log_dir, args.binary),
             "realtime": run(args.iface, args.rt_steps, True, rt_period_s, log_dir, args.binary),
         }
-    except (RuntimeError, OSError) as exc:
+    except (RuntimeError, OSError, ProtocolError) as exc:
         print(f"python -m bench.bus: {exc}", file=sys.stderr)
         return 1
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, result, indent=2)
     lock, rt = result["lockstep"], result["realtime"]["timing"]
     print(f"bus bench ({result['where']}): lock-step {lock['steps_per_s']:.0f} steps/s; real time "
           f"latency mean {1e6 * rt['latency_mean_s']:.0f} us, p99 {1e6 * rt['latency_p99_s']:.0f}"

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import write_json
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
 from hil.sim import scenarios
 from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
@@ -79,12 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     except (VehicleFileError, DesignError) as exc:
         print(f"python -m bench.sim: error: {exc}", file=sys.stderr)
         return 2
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(figures, indent=2) + "\n"
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(args.out)
-    print(text, end="")
+    write_json(args.out, figures, indent=2)
+    print(json.dumps(figures, indent=2))
     return 0 if figures["goal_met"] else 1
 
 

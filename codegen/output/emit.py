@@ -2,8 +2,8 @@
 
 Every file starts with the same banner: the SHA-256 of the vehicle file and of the DBC and the
 versions of the tools whose output it depends on; nothing time-dependent. :func:`render` builds all
-files in memory; :func:`write` replaces them only after every one has been rendered (each via a
-temporary file and ``os.replace``), so a failed run leaves the previous output untouched;
+files in memory; :func:`write` replaces them only after every one has been rendered, all or none
+(:func:`codegen.files.write_files_atomic`), so a failed run leaves the previous output untouched;
 :func:`stale` compares without writing.
 """
 
@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
-import os
 import re
 from pathlib import Path
 
 from cantools.database.can import c_source
 
+from codegen.files import write_files_atomic
 from codegen.implement.fixedpoint import INT32_MIN
 from codegen.inputs.protocol import FAULT_SIGNAL, MODE_SIGNAL, STATUS_FRAME
 from codegen.pipeline import Result
@@ -218,25 +218,13 @@ def _is_ours(path: Path) -> bool:
 
 
 def write(out_dir: Path, files: dict[str, str]) -> list[str]:
-    """Replace the files whose content changed (temp + rename each, after all temps are written);
-    remove generated files no longer produced. Returns the :func:`stale` report it acted on."""
+    """Replace the files whose content changed, all or none (:func:`write_files_atomic`); remove
+    generated files no longer produced. Returns the :func:`stale` report it acted on."""
     out_dir.mkdir(parents=True, exist_ok=True)
     changed = stale(out_dir, files)
-    temps = []
-    try:
-        for name, text in files.items():
-            final = out_dir / name
-            if final.exists() and final.read_text(encoding="utf-8") == text:
-                continue
-            tmp = out_dir / f".{name}.tmp"
-            tmp.write_text(text, encoding="utf-8")
-            temps.append((tmp, final))
-    except OSError:
-        for tmp, _ in temps:
-            tmp.unlink(missing_ok=True)
-        raise
-    for tmp, final in temps:
-        os.replace(tmp, final)
+    write_files_atomic({out_dir / name: text for name, text in files.items()
+                        if not (out_dir / name).exists()
+                        or (out_dir / name).read_text(encoding="utf-8") != text})
     for path in out_dir.iterdir():
         if path.name not in files and _is_ours(path):
             path.unlink()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 
 import matplotlib
@@ -11,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no display (also inside the VM)
 import matplotlib.pyplot as plt  # noqa: E402
 
+from codegen.files import write_bytes_atomic  # noqa: E402
 from codegen.inputs.vehicle import Vehicle  # noqa: E402
 from hil.sim.metrics import body_acc_psd  # noqa: E402
 
@@ -23,10 +23,7 @@ def _save(fig, path: Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata=_PNG_META)
     plt.close(fig)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, path)
-    return path
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def write_plots(out_dir: Path, t, zr, run, reference, vehicle: Vehicle, title: str,

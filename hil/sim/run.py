@@ -17,7 +17,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import write_bytes_atomic, write_json
 from codegen.inputs.vehicle import Vehicle
 from hil.sim import metrics
 from hil.sim.controllers import ControllerLink
@@ -136,12 +136,6 @@ def progress_bar(label: str, stream=sys.stderr) -> Progress:
     return show
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
                  out_dir: str | Path, duration: float | None = None, seed: int = 0,
                  reference: ControllerLink | None = None, sensors: SensorSet | None = None,
@@ -224,14 +218,13 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     arrays = {"t": t, "zr": zr, **vars(main)}
     if ref_trace is not None:
         arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
-    _write_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
+    write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return add_plots(out_dir, vehicle) if plots else result
 
 
 def _write_metrics(out_dir: Path, result: dict) -> None:
-    _write_atomic(out_dir / "metrics.json",
-                  (json.dumps(result, indent=2, allow_nan=False) + "\n").encode())
+    write_json(out_dir / "metrics.json", result, indent=2, allow_nan=False)
 
 
 def add_plots(out_dir: str | Path, vehicle: Vehicle) -> dict:

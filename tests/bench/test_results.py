@@ -1,0 +1,54 @@
+"""``python -m bench merge``: build/bench/results.json as the union of the part files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bench.__main__ import main
+from bench.results import BenchResultError, merge
+
+
+def parts(tmp_path, **docs) -> None:
+    for name, doc in docs.items():
+        (tmp_path / f"{name}.json").write_text(json.dumps(doc))
+
+
+def test_merge_is_the_union_keyed_by_part(tmp_path):
+    parts(tmp_path, hil={"steps_per_s": 415.0}, design={"wall_s": 9.1, "goal_met": True})
+    (tmp_path / "results.json").write_text('{"old": {}}')     # the previous merge is not a part
+    (tmp_path / "notes.txt").write_text("not a part")
+    path, merged = merge(tmp_path, require=("design", "hil"))
+    assert path == tmp_path / "results.json"
+    assert list(merged) == ["design", "hil"]
+    assert json.loads(path.read_text()) == {"design": {"wall_s": 9.1, "goal_met": True},
+                                            "hil": {"steps_per_s": 415.0}}
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[1, 2]", r"bad.json: must hold a JSON object, holds list"),
+    ("{broken", r"bad.json: cannot read the part's figures"),
+])
+def test_a_bad_part_is_named_and_nothing_is_written(tmp_path, text, message):
+    parts(tmp_path, design={"wall_s": 1.0})
+    (tmp_path / "results.json").write_text("{}\n")
+    (tmp_path / "bad.json").write_text(text)
+    with pytest.raises(BenchResultError, match=message):
+        merge(tmp_path)
+    assert (tmp_path / "results.json").read_text() == "{}\n"
+
+
+def test_a_required_part_that_did_not_run_is_an_error(tmp_path, capsys):
+    parts(tmp_path, design={"wall_s": 1.0})
+    assert main(["merge", "--dir", str(tmp_path), "--require", "design", "cortex-m4"]) == 2
+    assert "no figures of part(s) cortex-m4 (expected cortex-m4.json)" in capsys.readouterr().err
+    assert not (tmp_path / "results.json").exists()
+    assert main(["merge", "--dir", str(tmp_path / "empty")]) == 2
+    assert "no part figures" in capsys.readouterr().err
+
+
+def test_cli_writes_and_names_the_parts(tmp_path, capsys):
+    parts(tmp_path, codegen={"regen_s": 8.0}, firmware={"ctrl_step": 280})
+    assert main(["merge", "--dir", str(tmp_path), "--quiet"]) == 0
+    assert capsys.readouterr().out == f"{tmp_path / 'results.json'}: 2 parts (codegen, firmware)\n"
