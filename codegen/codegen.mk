@@ -1,4 +1,4 @@
-# make fragment included by the top-level Makefile (owner: codegen back end, docs/fixed-point.md)
+# make fragment included by the top-level Makefile: the codegen back end (docs/fixed-point.md).
 # Every target runs the whole back end (python -m codegen) on VEHICLE and the DBC.
 
 CODEGEN_DBC     := firmware/protocol/suspension.dbc

@@ -32,7 +32,7 @@ from hil.sim.sensors import SensorError, SensorSet
 BUILD = Path(__file__).resolve().parent.parent / "build"
 DEMO_SCENARIOS = ("class-b-30", "bump")
 DEMO_CONTROLLERS = ("firmware", "c2", "passive")
-# Issue #4: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
+# Acceptance: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
 REL_ERR_LIMIT = 0.01
 C1_IMPLEMENTATIONS = ("firmware", "fixed")  # what 'vs float' is an error of
 CHECK_FAILED = 3  # exit code of a demo whose runs completed but missed REL_ERR_LIMIT

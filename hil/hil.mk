@@ -1,4 +1,4 @@
-# make fragment included by the top-level Makefile (owner: bench bus and VM, docs/bench.md)
+# make fragment included by the top-level Makefile: the bench's bus and VM (docs/bench.md).
 # The bus runs on the host's vcan when there is (or can be made) one, else inside one virtme-ng VM
 # (python -m hil.can.interface); either way results land in build/ on the host.
 

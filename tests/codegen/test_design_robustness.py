@@ -59,7 +59,7 @@ def assert_implementable(loops: dict[str, dict]) -> None:
 
 
 def test_heavy_vehicle_designs_through_the_cli(tmp_path, capsys):
-    """The reported failure: C2's sampled loop unstable at 1 kHz, `python -m codegen` exit 3."""
+    """A heavy car, where C2's sampled loop once came out unstable at 1 kHz (codegen exit 3)."""
     vehicle = make_vehicle(tmp_path, "heavy", sprung_mass_kg=420,
                            suspension_stiffness_N_per_m=21000)
     build = tmp_path / "build"

@@ -1,6 +1,6 @@
 """Lock-step bench runs through the real firmware over SocketCAN (in the VM under `make test-hil`).
 
-Issue #4: at least 5 s simulated on class-b-30 and on bump; constraints met, nothing lost, no E2E
+Acceptance: at least 5 s simulated on class-b-30 and on bump; constraints met, nothing lost, no E2E
 error, the ECU ACTIVE without faults, and the RMS body acceleration within 1 % of the float design
 run on the same road and noise. The design is the real one (build/codegen/design.json), the one the
 firmware's tables were generated from.
