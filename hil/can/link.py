@@ -36,6 +36,7 @@ from codegen.inputs.protocol import (
     FORCE_FRAME,
     SENSOR_FRAME,
     STATUS_FRAME,
+    ecu_modes,
     fault_bits,
     load_database,
 )
@@ -105,7 +106,7 @@ class FirmwareLink:
         self.sensor_msg = self.db.get_message_by_name(SENSOR_FRAME)
         self.force_msg = self.db.get_message_by_name(FORCE_FRAME)
         self.status_msg = self.db.get_message_by_name(STATUS_FRAME)
-        self.fault_bits = fault_bits(self.db)
+        self.modes, self.fault_bits = ecu_modes(self.db), fault_bits(self.db)
         self.bus, self.iface, self.log_writer = bus, iface, log_writer
         self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
         self.sender = E2ESender(self.sensor_msg.frame_id)
@@ -160,8 +161,7 @@ class FirmwareLink:
         mode_raw = int(values["EcuMode"])
         flags = int(values["FaultFlags"])
         self.last_status = EcuStatusReport(
-            mode=str(self.status_msg.get_signal_by_name("EcuMode").choices.get(mode_raw,
-                                                                               mode_raw)),
+            mode=self.modes.get(mode_raw, str(mode_raw)),
             fault_flags=flags,
             faults=tuple(name.lower() for bit, name in self.fault_bits.items()
                          if flags >> bit & 1),
