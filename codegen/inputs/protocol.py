@@ -93,11 +93,12 @@ def _read(path: Path) -> tuple[bytes, cantools.database.can.Database]:
         db = _parse(text)
     except Exception as exc:  # cantools raises its own parse errors with line information
         raise ProtocolError(f"{path}: DBC parse error: {exc}") from exc
-    _check_frames(path, db)
+    _check_contents(path, db)
     return data, db
 
 
-def _check_frames(path: Path, db) -> None:
+def _check_contents(path: Path, db) -> None:
+    """What every user relies on: the frames, their signals and length, both value tables."""
     for name, signals in FRAME_SIGNALS.items():
         try:
             message = db.get_message_by_name(name)
