@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cantools
 import numpy as np
 import pytest
 
-from codegen.inputs.protocol import DEFAULT_DBC
+from codegen.inputs.protocol import load_database
 from codegen.inputs.vehicle import parse_vehicle
 from hil.sim.sensors import SensorError, SensorModel, SensorSet
 
@@ -33,7 +32,7 @@ def test_quantisation_rounds_to_the_nearest_count(vehicle):
 def test_readings_are_what_the_frame_carries(vehicle):
     """The reading's count is exactly what cantools encodes into SensorFrame and decodes back."""
     sensors = SensorSet.from_vehicle(vehicle)
-    msg = cantools.database.load_file(str(DEFAULT_DBC)).get_message_by_name("SensorFrame")
+    msg = load_database().get_message_by_name("SensorFrame")
     rng = np.random.default_rng(1)
     for defl_true, acc_true in rng.uniform([-0.12, -45], [0.12, 45], size=(200, 2)):
         d_raw, d = sensors.deflection.read(float(defl_true), 0.0)
