@@ -6,7 +6,7 @@ the file is parsed and checked in one place and a bad DBC gets one kind of error
 
 :func:`load_database` checks what every user relies on: the three frames with the signals the
 bench and the firmware use, 8 bytes each (the E2E CRC covers bytes 1..7), the ``EcuMode`` value
-table (the ECU modes) and the ``FaultFlags`` value table (one single-bit value per fault kind).
+table (the ECU modes) and the ``FaultBits`` attribute of ``FaultFlags`` (the name of each bit).
 
 :func:`load_protocol` adds the controller's view, checked against the vehicle file. The fixed-point
 tables take their input and output scales from the DBC (one raw count of ``SuspDefl`` is 1e-5 m,
@@ -41,7 +41,8 @@ FRAME_SIGNALS = {
     STATUS_FRAME: ("StatusCRC", "StatusCounter", MODE_SIGNAL, FAULT_SIGNAL, "RejectedFrames",
                    "MissedFrames", "Overruns"),
 }
-_C_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")   # value names become C macro suffixes
+FAULT_ATTRIBUTE = "FaultBits"   # signal attribute of FaultFlags: bit names in bit order
+_C_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")   # mode and fault names become C macro suffixes
 
 
 class ProtocolError(ValueError):
@@ -98,7 +99,7 @@ def _read(path: Path) -> tuple[bytes, cantools.database.can.Database]:
 
 
 def _check_contents(path: Path, db) -> None:
-    """What every user relies on: the frames, their signals and length, both value tables."""
+    """What every user relies on: the frames, their signals and length, mode and fault names."""
     for name, signals in FRAME_SIGNALS.items():
         try:
             message = db.get_message_by_name(name)
@@ -116,53 +117,64 @@ def _check_contents(path: Path, db) -> None:
     fault_bits(db, path)
 
 
-def _value_table(db, signal: str, path: Path | None) -> tuple[object, dict[int, str]]:
-    where = f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{signal}"
-    sig = db.get_message_by_name(STATUS_FRAME).get_signal_by_name(signal)
-    if not sig.choices:
-        raise ProtocolError(f"{where}: needs a value table (VAL_ line)")
-    table = {int(v): str(n) for v, n in sig.choices.items()}
-    for value, name in table.items():
+def _check_names(where: str, what: str, names: dict[int, str]) -> None:
+    for value, name in names.items():
         if not _C_NAME.match(name):
-            raise ProtocolError(f"{where}: value {value} name {name!r} must be upper case "
+            raise ProtocolError(f"{where}: {what} {value}: name {name!r} must be upper case "
                                 f"letters, digits and _ (it becomes a C constant)")
-    if len(set(table.values())) != len(table):
-        raise ProtocolError(f"{where}: value names must be unique")
-    return sig, table
+    if len(set(names.values())) != len(names):
+        raise ProtocolError(f"{where}: {what} names must be unique")
+
+
+def _status_signal(db, signal: str):
+    return db.get_message_by_name(STATUS_FRAME).get_signal_by_name(signal)
 
 
 def load_database(path: str | Path = DEFAULT_DBC) -> cantools.database.can.Database:
-    """The parsed DBC, checked for the frames, signals and value tables its users need.
+    """The parsed DBC, checked for the frames, signals, mode and fault names its users need.
 
     Raises
     ------
     ProtocolError
-        The file is missing or unreadable, or lacks a frame, signal or value table.
+        The file is missing or unreadable, or lacks a frame, signal, mode or fault name.
     """
     return _read(Path(path))[1]
 
 
 def ecu_modes(db, path: Path | None = None) -> dict[int, str]:
-    """EcuMode value -> name, from the signal's value table; every value fits the signal."""
-    sig, table = _value_table(db, MODE_SIGNAL, path)
-    for value, name in table.items():
+    """EcuMode value -> name, from the signal's value table (``VAL_``); every value fits."""
+    where = f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{MODE_SIGNAL}"
+    sig = _status_signal(db, MODE_SIGNAL)
+    if not sig.choices:
+        raise ProtocolError(f"{where}: needs a value table (VAL_ line) naming the modes")
+    modes = {int(v): str(n) for v, n in sig.choices.items()}
+    _check_names(where, "value", modes)
+    for value, name in modes.items():
         if not 0 <= value < 1 << sig.length:
-            raise ProtocolError(f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{MODE_SIGNAL} "
-                                f"value {value} ({name}) does not fit {sig.length} bits")
-    return dict(sorted(table.items()))
+            raise ProtocolError(f"{where} value {value} ({name}) does not fit {sig.length} bits")
+    return dict(sorted(modes.items()))
 
 
 def fault_bits(db, path: Path | None = None) -> dict[int, str]:
-    """FaultFlags bit number b -> name, from the value table's single-bit values 2^b."""
-    sig, table = _value_table(db, FAULT_SIGNAL, path)
-    bits = {}
-    for value, name in table.items():
-        if value <= 0 or value & (value - 1) or value >= 1 << sig.length:
-            raise ProtocolError(f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{FAULT_SIGNAL} "
-                                f"value {value} ({name}) must be one bit of the "
-                                f"{sig.length}-bit signal")
-        bits[value.bit_length() - 1] = name
-    return dict(sorted(bits.items()))
+    """FaultFlags bit number b -> name: the b-th word of the signal's ``FaultBits`` attribute
+    (``-`` leaves bit b unused).
+
+    An attribute, not a value table: decoders (``cantools decode``, candump viewers) then show the
+    flags as the number they are, not a name for one-bit values and a number for the others.
+    """
+    where = f"{path.name if path else 'DBC'}: {STATUS_FRAME}.{FAULT_SIGNAL}"
+    sig = _status_signal(db, FAULT_SIGNAL)
+    attribute = sig.dbc.attributes.get(FAULT_ATTRIBUTE) if sig.dbc is not None else None
+    words = str(attribute.value).split() if attribute is not None else []
+    if not words:
+        raise ProtocolError(f"{where}: needs a {FAULT_ATTRIBUTE} attribute (BA_ line) naming "
+                            f"bit 0, 1, ... in order")
+    if len(words) > sig.length:
+        raise ProtocolError(f"{where}: {FAULT_ATTRIBUTE} names {len(words)} bits, the signal "
+                            f"has {sig.length}")
+    bits = {bit: word for bit, word in enumerate(words) if word != "-"}
+    _check_names(where, f"{FAULT_ATTRIBUTE} bit", bits)
+    return bits
 
 
 def _rel_equal(a: float, b: float) -> bool:

@@ -158,9 +158,9 @@ def protocol_constants(result: Result) -> str:
                       for bit, name in p.fault_bits.items())
     every = sum(1 << bit for bit in p.fault_bits)
     return banner(result) + f"""\
-/* CAN protocol constants from {p.path.name}: frames, EcuStatus.EcuMode
- * values and EcuStatus.FaultFlags bits (the DBC's value tables). The supervisor and the ECU use
- * these names; supervisor.c checks at compile time that it handles every mode and fault kind. */
+/* CAN protocol constants from {p.path.name}: frames, EcuStatus.EcuMode values (value
+ * table) and EcuStatus.FaultFlags bits (FaultBits attribute). The supervisor and the ECU use these
+ * names; supervisor.c checks at compile time that it handles every mode and fault kind. */
 #ifndef PROTOCOL_CONSTANTS_H
 #define PROTOCOL_CONSTANTS_H
 

@@ -1,7 +1,7 @@
 #include "supervisor.h"
 
 /* C99 compile-time checks (negative array size on failure) that the state machine covers the
- * DBC's value tables: every EcuMode value is one of its four modes, every FaultFlags bit is one
+ * DBC's names: every EcuMode value is one of its four modes, every FaultFlags bit is one
  * it raises, and the flags fit the uint8_t it keeps them in. A mode or fault kind added to the
  * DBC stops the build here until the supervisor handles it. */
 typedef char sup_modes_are_the_dbc_modes[(PROTO_ECU_MODE_COUNT == 4u) ? 1 : -1];

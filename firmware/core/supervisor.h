@@ -26,7 +26,7 @@ typedef enum {
     SUP_RECOVERY = PROTO_ECU_MODE_RECOVERY
 } sup_mode_t;
 
-/* Bits of the EcuStatus.FaultFlags signal: the DBC's value table (generated). */
+/* Bits of the EcuStatus.FaultFlags signal: the DBC's FaultBits attribute (generated). */
 #define SUP_FAULT_SENSOR_TIMEOUT PROTO_FAULT_SENSOR_TIMEOUT
 #define SUP_FAULT_CRC            PROTO_FAULT_CRC_ERRORS
 #define SUP_FAULT_SEQUENCE       PROTO_FAULT_SEQUENCE_ERRORS

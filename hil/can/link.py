@@ -3,7 +3,7 @@
 Frames come from ``firmware/protocol/suspension.dbc`` through :mod:`codegen.inputs.protocol`
 (docs/architecture.md, "CAN protocol"): ``SensorFrame`` (bench -> ECU), ``ForceCmd`` (ECU ->
 bench, one per sensor frame, carrying ``SensorCounterEcho``) and ``EcuStatus`` (ECU, mode and
-fault flags named by the DBC's value tables, every 10 periods). Every frame is
+fault flags named by the DBC, every 10 periods). Every frame is
 E2E-protected (:mod:`hil.can.e2e`); the bench stamps what it sends and checks what it receives.
 
 Two ways to run a step:

@@ -218,17 +218,22 @@ def edited_dbc(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
+FAULT_NAMES = "SENSOR_TIMEOUT CRC_ERRORS SEQUENCE_ERRORS SIGNAL_OUT_OF_RANGE LOOP_OVERRUN"
+
+
 @pytest.mark.parametrize(("old", "new", "message"), [
-    ('16 "LOOP_OVERRUN"', '48 "LOOP_OVERRUN"', r"value 48 \(LOOP_OVERRUN\) must be one bit"),
-    ('16 "LOOP_OVERRUN"', '256 "LOOP_OVERRUN"', r"FaultFlags value 256 .* one bit of the 8-bit"),
-    ('16 "LOOP_OVERRUN"', '16 "loop overrun"', r"FaultFlags: value 16 name 'loop overrun'"),
-    ('16 "LOOP_OVERRUN"', '16 "CRC_ERRORS"', r"FaultFlags: value names must be unique"),
+    (FAULT_NAMES, FAULT_NAMES + " A B C", r"FaultBits names 9 bits, the signal has 8"),
+    (FAULT_NAMES, FAULT_NAMES.replace("LOOP_OVERRUN", "loop-overrun"),
+     r"FaultFlags: FaultBits bit 4: name 'loop-overrun' must be upper case"),
+    (FAULT_NAMES, FAULT_NAMES.replace("LOOP_OVERRUN", "CRC_ERRORS"),
+     r"FaultFlags: FaultBits bit names must be unique"),
+    (f'"{FAULT_NAMES} REPEATED_FRAMES"', '""', r"FaultFlags: needs a FaultBits attribute"),
     ('VAL_ 768 EcuMode 0 "INIT" 1 "ACTIVE" 2 "FAILSAFE" 3 "RECOVERY" ;', "",
      r"EcuStatus.EcuMode: needs a value table"),
     ('3 "RECOVERY"', '16 "RECOVERY"', r"EcuMode value 16 \(RECOVERY\) does not fit 4 bits"),
     ("BO_ 768 EcuStatus: 8 ECU", "BO_ 768 EcuStatus: 12 ECU", r"must be .* 8 bytes, is 12"),
 ])
-def test_bad_value_tables_and_frames_are_refused(tmp_path, old, new, message):
+def test_bad_mode_and_fault_names_and_frames_are_refused(tmp_path, old, new, message):
     with pytest.raises(ProtocolError, match=message):
         load_database(edited_dbc(tmp_path, old, new))
 
@@ -239,10 +244,16 @@ def test_status_period_must_be_whole_control_steps(tmp_path):
         load_protocol(load_vehicle(), dbc)
 
 
-def test_value_tables_are_read_from_the_database():
+def test_mode_and_fault_names_are_read_from_the_database(tmp_path):
     db = load_database()
     assert ecu_modes(db)[2] == "FAILSAFE" and fault_bits(db)[5] == "REPEATED_FRAMES"
     assert load_database() is db    # parsed once per content
+    gaps = load_database(edited_dbc(tmp_path, "SEQUENCE_ERRORS", "-"))
+    assert 2 not in fault_bits(gaps) and fault_bits(gaps)[3] == "SIGNAL_OUT_OF_RANGE"
+    # FaultFlags decodes as the number it is, whichever bits are set
+    status = db.get_message_by_name("EcuStatus")
+    data = status.encode({s.name: 0 for s in status.signals} | {"FaultFlags": 0x10})
+    assert status.decode(data, decode_choices=True)["FaultFlags"] == 0x10
 
 
 # ---- emitter golden: a fixed fixture, no design run -------------------------------------------
