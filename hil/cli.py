@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 
+from codegen.inputs.protocol import ProtocolError
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
 from hil import vm
 from hil.can import interface
@@ -31,7 +32,7 @@ from hil.sim.sensors import SensorError, SensorSet
 BUILD = Path(__file__).resolve().parent.parent / "build"
 DEMO_SCENARIOS = ("class-b-30", "bump")
 DEMO_CONTROLLERS = ("firmware", "c2", "passive")
-# Issue #4: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
+# Acceptance: firmware over CAN within 1 % of the float design (RMS body acceleration) on these.
 REL_ERR_LIMIT = 0.01
 C1_IMPLEMENTATIONS = ("firmware", "fixed")  # what 'vs float' is an error of
 CHECK_FAILED = 3  # exit code of a demo whose runs completed but missed REL_ERR_LIMIT
@@ -276,7 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
     try:
         return sub(args, argv)
-    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError) as exc:
+    except (UsageError, VehicleFileError, ProtocolError, RoadError, DesignError, SensorError,
+            RunError) as exc:
         print(f"python -m hil {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (RuntimeError, OSError, ArithmeticError) as exc:
