@@ -4,6 +4,12 @@
 
 #include "suspension.h"
 
+/* SensorFrame receiver (E2E_P01ConfigType): the frame after an accepted one may be up to
+ * MaxDeltaCounterInit + 1 = 3 counter steps on (two lost), one more per check since; a wrong
+ * sequence re-bases the counter and the next continuous frame is SYNC (not used), so a sender
+ * restart seen before ACTIVE costs one frame. */
+static const e2e_config_t sensor_e2e = {2u, E2E_MAX_COUNTER, 1u};
+
 static uint32_t add_sat32(uint32_t a)
 {
     return (a == UINT32_MAX) ? a : a + 1u;
@@ -125,6 +131,9 @@ static void run_period(ecu_t *ecu, sup_period_t period)
     }
 }
 
+/* Periodic mode only: there T is the ECU's own deadline. In triggered mode the sender sets the pace
+ * (in the bench's lock-step it waits for each answer), so a step's wall-clock time against T says
+ * nothing about the loop and is not counted. */
 static void check_duration(ecu_t *ecu, uint32_t start_us)
 {
     if (hal_time_us() - start_us > ecu->config.period_us) {
@@ -149,7 +158,7 @@ bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *confi
         (int32_t)(((uint32_t)tables->force_limit_raw + ramp_periods - 1u) / ramp_periods);
     ctrl_reset(&ecu->ctrl);
     sup_init(&ecu->sup, (uint16_t)ramp_periods);
-    e2e_receiver_reset(&ecu->rx);
+    e2e_receiver_init(&ecu->rx, &sensor_e2e);
     e2e_sender_reset(&ecu->force_tx);
     e2e_sender_reset(&ecu->status_tx);
     for (unsigned i = 0; i < ECU_NUM_INPUTS; ++i) {
@@ -172,11 +181,9 @@ void ecu_on_frame(ecu_t *ecu, const hal_can_frame_t *frame)
     if (ecu->tables == NULL || frame->id != SUSPENSION_SENSOR_FRAME_FRAME_ID) {
         return;
     }
-    const uint32_t start_us = hal_time_us();
-    ecu->last_frame_us = start_us;
+    ecu->last_frame_us = hal_time_us();
     const bool accepted = take_sensor_frame(ecu, frame);
     run_period(ecu, accepted ? SUP_PERIOD_NEW_SAMPLE : SUP_PERIOD_REJECTED);
-    check_duration(ecu, start_us);
 }
 
 void ecu_on_tick(ecu_t *ecu)
@@ -202,6 +209,9 @@ void ecu_on_tick(ecu_t *ecu)
                 accepted = true;
             }
         }
+    }
+    if (!any_frame) {
+        (void)e2e_check_no_data(&ecu->rx); /* widens the counter gap the next frame may have */
     }
     run_period(ecu, accepted ? SUP_PERIOD_NEW_SAMPLE
                              : (any_frame ? SUP_PERIOD_REJECTED : SUP_PERIOD_NO_FRAME));

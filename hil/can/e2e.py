@@ -1,18 +1,26 @@
 """End-to-end protection of the bench's CAN frames: the Python twin of ``firmware/core/e2e.c``.
 
-AUTOSAR E2E Profile 1 in data-ID mode BOTH (docs/architecture.md, "CAN protocol"): byte 0 of every
-8-byte frame is a CRC-8 SAE J1850 over ``[id & 0xFF, id >> 8, byte1, ..., byte7]`` and the low
-nibble of byte 1 is an alive counter that runs 0..14 and wraps to 0.
+AUTOSAR E2E Profile 1, data-ID mode BOTH, E2E header at byte 0 (docs/architecture.md, "CAN
+protocol"): byte 0 of every 8-byte frame is the CRC, the low nibble of byte 1 an alive counter that
+runs 0..14 and wraps to 0. The CRC chains the AUTOSAR CRC library's ``Crc_CalculateCRC8`` (SAE
+J1850: polynomial 0x1D, initial value 0xFF, XOR value 0xFF)::
 
-The receiver classifies each frame by ``delta = (counter - last_counter) mod 15``::
+    crc = Crc_CalculateCRC8([id & 0xFF], 0xFF, first=False)      # register starts at 0xFF ^ 0xFF
+    crc = Crc_CalculateCRC8([id >> 8], crc, first=False)
+    crc = Crc_CalculateCRC8(data[1:8], crc, first=False) ^ 0xFF
 
-    WRONG_CRC        CRC mismatch or length != 8           (receiver state untouched)
+The receiver is ``E2E_P01Check``. Every check first raises MaxDeltaCounter by one (at most 14);
+with ``delta = (counter - last_valid_counter) mod 15``::
+
+    WRONG_CRC        CRC mismatch, length != 8, or counter 15 (nothing else changes)
+    NO_NEW_DATA      check_no_data(): a period without a frame
     INITIAL          first good frame after reset()
     REPEATED         delta = 0
-    OK               delta = 1
-    OK_SOME_LOST     2 <= delta <= 3                        (delta - 1 frames lost)
-    WRONG_SEQUENCE   delta > 3, or a counter of 15          (re-synchronises on the new counter)
-    NO_NEW_DATA      nothing received in a period           (reported by the caller, not by check)
+    OK               delta = 1                              (MaxDeltaCounter back to its init)
+    OK_SOME_LOST     2 <= delta <= MaxDeltaCounter          (delta - 1 frames lost)
+    WRONG_SEQUENCE   delta > MaxDeltaCounter                (re-bases only if SyncCounterInit > 0)
+    SYNC             OK / OK_SOME_LOST while SyncCounterInit frames have not yet been continuous
+                     after a wrong sequence or more than MaxNoNewOrRepeatedData no-new/repeated
 """
 
 from __future__ import annotations
@@ -21,11 +29,11 @@ import enum
 from dataclasses import dataclass
 
 COUNTER_MODULUS = 15
-MAX_DELTA_COUNTER = 3
+MAX_COUNTER = 14
 FRAME_LEN = 8
 CRC8_POLY = 0x1D
-CRC8_INIT = 0xFF
-CRC8_XOR_OUT = 0xFF
+CRC8_INITIAL_VALUE = 0xFF
+CRC8_XOR_VALUE = 0xFF
 
 
 def _crc8_table() -> tuple[int, ...]:
@@ -42,18 +50,20 @@ def _crc8_table() -> tuple[int, ...]:
 _CRC8_TABLE = _crc8_table()
 
 
-def crc8_j1850(data: bytes | bytearray) -> int:
-    r"""CRC-8 SAE J1850 of ``data``.
+def crc8_j1850(data: bytes | bytearray, start_value: int = CRC8_INITIAL_VALUE,
+               first_call: bool = True) -> int:
+    r"""``Crc_CalculateCRC8`` of the AUTOSAR CRC library (CRC-8 SAE J1850).
 
-    .. math:: \mathrm{crc} = \Big(\big(\mathrm{0xFF}\cdot x^{8n} + d(x)\,x^8\big)
+    .. math:: \mathrm{crc} = \Big(\big(r_0\, x^{8n} + d(x)\,x^8\big)
               \bmod (x^8 + x^4 + x^3 + x^2 + 1)\Big) \oplus \mathrm{0xFF}
 
-    MSB first, no reflection; the check value of ``b"123456789"`` is ``0x4B``.
+    with :math:`r_0 = \mathrm{0xFF}` on the first call and ``start_value ^ 0xFF`` otherwise (so a
+    previous result continues the CRC). MSB first, no reflection; ``b"123456789"`` gives ``0x4B``.
     """
-    reg = CRC8_INIT
+    reg = CRC8_INITIAL_VALUE if first_call else (start_value ^ CRC8_XOR_VALUE) & 0xFF
     for byte in data:
         reg = _CRC8_TABLE[reg ^ byte]
-    return reg ^ CRC8_XOR_OUT
+    return reg ^ CRC8_XOR_VALUE
 
 
 def _check_frame_args(can_id: int, data: bytes | bytearray) -> None:
@@ -64,9 +74,11 @@ def _check_frame_args(can_id: int, data: bytes | bytearray) -> None:
 
 
 def frame_crc(can_id: int, data: bytes | bytearray) -> int:
-    """The E2E CRC of an 8-byte frame: ``crc8_j1850([id & 0xFF, id >> 8, data[1..7]])``."""
+    """The Profile 1 CRC of an 8-byte frame (the module's chain; byte 0 is not read)."""
     _check_frame_args(can_id, data)
-    return crc8_j1850(bytes((can_id & 0xFF, can_id >> 8)) + bytes(data[1:]))
+    crc = crc8_j1850(bytes((can_id & 0xFF,)), CRC8_XOR_VALUE, first_call=False)
+    crc = crc8_j1850(bytes((can_id >> 8,)), crc, first_call=False)
+    return crc8_j1850(bytes(data[1:]), crc, first_call=False) ^ CRC8_XOR_VALUE
 
 
 def counter_of(data: bytes | bytearray) -> int:
@@ -98,6 +110,7 @@ class E2EStatus(enum.Enum):
     WRONG_CRC = "WRONG_CRC"
     NO_NEW_DATA = "NO_NEW_DATA"
     INITIAL = "INITIAL"
+    SYNC = "SYNC"
 
     @property
     def accepted(self) -> bool:
@@ -119,39 +132,78 @@ class E2ESender:
         return frame
 
 
+def _count_up(value: int) -> int:
+    return min(value + 1, MAX_COUNTER)
+
+
 @dataclass
 class E2EReceiver:
-    """Receiver state of one frame id; ``lost``: frames the last check found missing."""
+    """``E2E_P01Check`` state of one frame id (the configuration as in ``e2e_config_t``).
+
+    ``lost``: LostData, the frames missing before the last accepted frame.
+    """
 
     can_id: int
-    synced: bool = False
-    last_counter: int = 0
+    max_delta_counter_init: int = 2
+    max_no_new_or_repeated_data: int = MAX_COUNTER
+    sync_counter_init: int = 1
+    wait_for_first_data: bool = True
+    last_valid_counter: int = 0
+    max_delta_counter: int = 0
     lost: int = 0
+    no_new_or_repeated: int = 0
+    sync_counter: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("max_delta_counter_init", "max_no_new_or_repeated_data", "sync_counter_init"):
+            if not 0 <= getattr(self, name) <= MAX_COUNTER:
+                raise ValueError(f"E2EReceiver {name} must be 0..{MAX_COUNTER}, "
+                                 f"got {getattr(self, name)}")
 
     def reset(self) -> None:
-        """Forget the reference counter: the next good frame is ``INITIAL``."""
-        self.synced = False
-        self.last_counter = 0
-        self.lost = 0
+        """``E2E_P01CheckInit``: forget the reference counter; the next good frame is INITIAL."""
+        self.wait_for_first_data, self.last_valid_counter, self.max_delta_counter = True, 0, 0
+        self.lost = self.no_new_or_repeated = self.sync_counter = 0
+
+    def check_no_data(self) -> E2EStatus:
+        """A period without a frame (NewDataAvailable = FALSE)."""
+        self.max_delta_counter = _count_up(self.max_delta_counter)
+        self.no_new_or_repeated = _count_up(self.no_new_or_repeated)
+        return E2EStatus.NO_NEW_DATA
+
+    def _accept(self, counter: int, delta: int, ok: E2EStatus) -> E2EStatus:
+        self.max_delta_counter, self.last_valid_counter = self.max_delta_counter_init, counter
+        self.lost = delta - 1
+        if self.no_new_or_repeated > self.max_no_new_or_repeated_data:
+            self.sync_counter = self.sync_counter_init
+        self.no_new_or_repeated = 0
+        if self.sync_counter > 0:
+            self.sync_counter -= 1
+            return E2EStatus.SYNC
+        return ok
 
     def check(self, data: bytes | bytearray) -> E2EStatus:
-        """Classify one received frame and update the reference counter (see the module table)."""
-        self.lost = 0
-        if len(data) != FRAME_LEN or data[0] != frame_crc(self.can_id, data):
+        """Classify one received frame and update the state (see the module table)."""
+        self.max_delta_counter = _count_up(self.max_delta_counter)
+        if len(data) != FRAME_LEN:
             return E2EStatus.WRONG_CRC
         counter = counter_of(data)
-        if counter >= COUNTER_MODULUS:
-            return E2EStatus.WRONG_SEQUENCE
-        if not self.synced:
-            self.synced, self.last_counter = True, counter
+        if counter > MAX_COUNTER or data[0] != frame_crc(self.can_id, data):
+            return E2EStatus.WRONG_CRC
+        if self.wait_for_first_data:
+            self.wait_for_first_data = False
+            self.max_delta_counter, self.last_valid_counter = self.max_delta_counter_init, counter
             return E2EStatus.INITIAL
-        delta = (counter - self.last_counter) % COUNTER_MODULUS
-        self.last_counter = counter
+        delta = (counter - self.last_valid_counter) % COUNTER_MODULUS
         if delta == 0:
+            self.no_new_or_repeated = _count_up(self.no_new_or_repeated)
             return E2EStatus.REPEATED
         if delta == 1:
-            return E2EStatus.OK
-        if delta <= MAX_DELTA_COUNTER:
-            self.lost = delta - 1
-            return E2EStatus.OK_SOME_LOST
+            return self._accept(counter, delta, E2EStatus.OK)
+        if delta <= self.max_delta_counter:
+            return self._accept(counter, delta, E2EStatus.OK_SOME_LOST)
+        self.no_new_or_repeated = 0
+        self.sync_counter = self.sync_counter_init
+        if self.sync_counter > 0:
+            self.max_delta_counter, self.last_valid_counter = self.max_delta_counter_init, counter
         return E2EStatus.WRONG_SEQUENCE

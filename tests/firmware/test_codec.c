@@ -1,5 +1,5 @@
 /* The generated DBC codecs with E2E on top: byte layouts computed independently in Python
- * (cantools + hil.e2e) and pack/unpack round trips at the signal limits. */
+ * (cantools + the autosar-e2e package) and pack/unpack round trips at the signal limits. */
 #include <string.h>
 
 #include "e2e.h"
@@ -9,7 +9,7 @@
 
 static void test_sensor_frame_layout(void)
 {
-    static const uint8_t expected[8] = {0xb4, 0x03, 0xd2, 0x04, 0xc9, 0xfd, 0x00, 0x00};
+    static const uint8_t expected[8] = {0xc8, 0x03, 0xd2, 0x04, 0xc9, 0xfd, 0x00, 0x00};
     const hal_can_frame_t f = sensor_frame(3, 1234, -567);
     CHECK_EQ(f.id, 0x100);
     CHECK_EQ(f.len, 8);
@@ -19,14 +19,14 @@ static void test_sensor_frame_layout(void)
 static void test_force_cmd_layout(void)
 {
     /* ForceCounter 14, SensorCounterEcho 9, Force -12345 (-1234.5 N) */
-    static const uint8_t expected[8] = {0x24, 0x9e, 0xc7, 0xcf, 0, 0, 0, 0};
+    static const uint8_t expected[8] = {0x58, 0x9e, 0xc7, 0xcf, 0, 0, 0, 0};
     struct suspension_force_cmd_t msg = {0, 0, 9, -12345};
     uint8_t data[8];
     CHECK_EQ(suspension_force_cmd_pack(data, &msg, sizeof data), 8);
     e2e_sender_t tx = {14};
     e2e_protect(&tx, 0x200u, data);
     CHECK(memcmp(data, expected, 8) == 0);
-    const hal_can_frame_t f = {0x200u, 8, {0x24, 0x9e, 0xc7, 0xcf, 0, 0, 0, 0}};
+    const hal_can_frame_t f = {0x200u, 8, {0x58, 0x9e, 0xc7, 0xcf, 0, 0, 0, 0}};
     force_cmd_t decoded;
     CHECK(decode_force(&f, &decoded));
     CHECK(decoded.crc_ok);
@@ -37,7 +37,7 @@ static void test_force_cmd_layout(void)
 
 static void test_ecu_status_layout(void)
 {
-    static const uint8_t expected[8] = {0xfd, 0x25, 0x21, 0xff, 0xff, 0x02, 0x01, 0x07};
+    static const uint8_t expected[8] = {0x81, 0x25, 0x21, 0xff, 0xff, 0x02, 0x01, 0x07};
     struct suspension_ecu_status_t msg = {0, 0, 2, 0x21, 65535, 258, 7};
     uint8_t data[8];
     CHECK_EQ(suspension_ecu_status_pack(data, &msg, sizeof data), 8);

@@ -1,5 +1,6 @@
-/* CRC-8 SAE J1850 against the AUTOSAR CRC specification's check values, the frame CRC against a
- * frame computed independently in Python (hil.e2e + cantools), and every receiver status. */
+/* Crc_CalculateCRC8 against the AUTOSAR CRC specification's check values and the bitwise
+ * definition, the frame CRC against frames computed by the independent autosar-e2e package, and
+ * every E2E_P01Check status (the full random cross-check against Python is tests/hil/test_e2e.py). */
 #include <string.h>
 
 #include "e2e.h"
@@ -25,27 +26,31 @@ static void test_crc8_known_values(void)
         {{'1', '2', '3', '4', '5', '6', '7', '8', '9'}, 9, 0x4B},
     };
     for (size_t i = 0; i < sizeof vectors / sizeof vectors[0]; ++i) {
-        CHECK_EQ(e2e_crc8(vectors[i].data, vectors[i].len), vectors[i].crc);
+        const uint8_t *d = vectors[i].data;
+        const size_t n = vectors[i].len;
+        CHECK_EQ(e2e_crc8(d, n, 0, true), vectors[i].crc);
+        /* a later call continues from the previous result */
+        CHECK_EQ(e2e_crc8(d + 1, n - 1, e2e_crc8(d, 1, 0, true), false), vectors[i].crc);
     }
 }
 
-/* Every single-byte CRC against the bit-by-bit definition (covers each nibble-table entry). */
+/* Every table entry against the bit-by-bit definition (a one-byte CRC from register 0). */
 static void test_crc8_matches_bitwise_definition(void)
 {
     for (unsigned b = 0; b < 256u; ++b) {
-        unsigned reg = 0xFFu ^ b;
+        unsigned reg = b;
         for (unsigned bit = 0; bit < 8u; ++bit) {
             reg = (reg & 0x80u) ? ((reg << 1) ^ 0x1Du) & 0xFFu : (reg << 1) & 0xFFu;
         }
         const uint8_t byte = (uint8_t)b;
-        CHECK_EQ(e2e_crc8(&byte, 1), reg ^ 0xFFu);
+        CHECK_EQ(e2e_crc8(&byte, 1, 0xFFu, false), reg ^ 0xFFu);
     }
 }
 
 static void test_frame_crc_covers_id_and_bytes_1_to_7(void)
 {
-    /* SensorFrame counter 3, SuspDefl 1234, BodyAcc -567: bytes from hil.e2e.protect + cantools */
-    static const uint8_t expected[8] = {0xb4, 0x03, 0xd2, 0x04, 0xc9, 0xfd, 0x00, 0x00};
+    /* SensorFrame counter 3, SuspDefl 1234, BodyAcc -567: bytes from the autosar-e2e package */
+    static const uint8_t expected[8] = {0xc8, 0x03, 0xd2, 0x04, 0xc9, 0xfd, 0x00, 0x00};
     uint8_t data[8] = {0x00, 0x00, 0xd2, 0x04, 0xc9, 0xfd, 0x00, 0x00};
     e2e_sender_t tx = {3};
     e2e_protect(&tx, SENSOR_ID, data);
@@ -56,6 +61,8 @@ static void test_frame_crc_covers_id_and_bytes_1_to_7(void)
     CHECK_EQ(e2e_frame_crc(SENSOR_ID, data), crc);
     CHECK(e2e_frame_crc(0x200u, data) != crc); /* the data ID is */
     CHECK(e2e_frame_crc(0x500u, data) != e2e_frame_crc(0x400u, data)); /* both ID bytes are */
+    static const uint8_t zeros[8] = {0};
+    CHECK_EQ(e2e_frame_crc(0x123u, zeros), 0xCC); /* the package's own example */
 }
 
 static void test_sender_counter_wraps_and_keeps_high_nibble(void)
@@ -77,10 +84,16 @@ static e2e_status_t check_counter(e2e_receiver_t *rx, uint8_t counter)
     return e2e_check(rx, SENSOR_ID, f.data, f.len);
 }
 
+static void start(e2e_receiver_t *rx, uint8_t max_delta_init, uint8_t max_no_new, uint8_t sync)
+{
+    const e2e_config_t config = {max_delta_init, max_no_new, sync};
+    e2e_receiver_init(rx, &config);
+}
+
 static void test_receiver_statuses(void)
 {
     e2e_receiver_t rx;
-    e2e_receiver_reset(&rx);
+    start(&rx, 2, 14, 1);
     CHECK_EQ(check_counter(&rx, 7), E2E_INITIAL);
     CHECK_EQ(check_counter(&rx, 8), E2E_OK);
     CHECK_EQ(check_counter(&rx, 8), E2E_REPEATED);
@@ -91,23 +104,59 @@ static void test_receiver_statuses(void)
     CHECK_EQ(rx.lost, 2);
     CHECK_EQ(check_counter(&rx, 0), E2E_OK); /* 14 -> 0 wraps */
     CHECK_EQ(rx.lost, 0);
-    CHECK_EQ(check_counter(&rx, 4), E2E_WRONG_SEQUENCE); /* delta 4 */
-    CHECK_EQ(check_counter(&rx, 5), E2E_OK);             /* re-synchronised on 4 */
-    CHECK_EQ(check_counter(&rx, 4), E2E_WRONG_SEQUENCE); /* delta 14: an old frame */
-    CHECK_EQ(check_counter(&rx, 5), E2E_OK);
-    CHECK_EQ(check_counter(&rx, 15), E2E_WRONG_SEQUENCE); /* never sent */
-    CHECK_EQ(check_counter(&rx, 6), E2E_OK);              /* 15 did not move the reference */
-    CHECK_EQ(check_counter(&rx, 8), E2E_OK_SOME_LOST);
+    CHECK_EQ(check_counter(&rx, 4), E2E_WRONG_SEQUENCE); /* delta 4 > MaxDeltaCounter 3 */
+    CHECK_EQ(check_counter(&rx, 5), E2E_SYNC);           /* re-based on 4 */
+    CHECK_EQ(check_counter(&rx, 6), E2E_OK);
+    CHECK_EQ(check_counter(&rx, 5), E2E_WRONG_SEQUENCE); /* delta 14: an old frame */
+    CHECK_EQ(check_counter(&rx, 15), E2E_WRONG_CRC);     /* never sent */
+    CHECK_EQ(check_counter(&rx, 6), E2E_SYNC);           /* 15 did not move the reference */
+    CHECK_EQ(e2e_check_no_data(&rx), E2E_NO_NEW_DATA);
+    CHECK_EQ(e2e_check_no_data(&rx), E2E_NO_NEW_DATA);
+    CHECK_EQ(check_counter(&rx, 11), E2E_OK_SOME_LOST); /* two empty calls: delta 5 <= 5 */
+    CHECK_EQ(rx.lost, 4);
+}
+
+static void test_max_delta_counter_grows_per_call(void)
+{
+    e2e_receiver_t rx;
+    start(&rx, 1, 14, 0); /* SWS example: after 1, the next may be 2 or 3, not 4 */
+    CHECK_EQ(check_counter(&rx, 1), E2E_INITIAL);
+    CHECK_EQ(check_counter(&rx, 3), E2E_OK_SOME_LOST);
+    CHECK_EQ(check_counter(&rx, 6), E2E_WRONG_SEQUENCE);
+    CHECK_EQ(rx.last_valid_counter, 3); /* no SYNC phase: the reference stays */
+    CHECK_EQ(check_counter(&rx, 6), E2E_OK_SOME_LOST); /* one more call: 3 <= 3 */
+    for (unsigned k = 0; k < 20u; ++k) {
+        (void)e2e_check_no_data(&rx);
+    }
+    CHECK_EQ(rx.max_delta_counter, E2E_MAX_COUNTER);
+    CHECK_EQ(check_counter(&rx, 5), E2E_OK_SOME_LOST); /* delta 14 */
+}
+
+static void test_sync_after_long_no_new_data(void)
+{
+    e2e_receiver_t rx;
+    start(&rx, 1, 2, 2);
+    CHECK_EQ(check_counter(&rx, 0), E2E_INITIAL);
+    for (unsigned k = 0; k < 3u; ++k) {
+        CHECK_EQ(e2e_check_no_data(&rx), E2E_NO_NEW_DATA);
+    }
+    CHECK_EQ(check_counter(&rx, 1), E2E_SYNC);
+    CHECK_EQ(check_counter(&rx, 2), E2E_SYNC);
+    CHECK_EQ(check_counter(&rx, 3), E2E_OK);
+    const e2e_config_t big = {200, 200, 200};
+    e2e_receiver_init(&rx, &big);
+    CHECK_EQ(rx.config.max_delta_counter_init, E2E_MAX_COUNTER);
+    CHECK_EQ(rx.config.sync_counter_init, E2E_MAX_COUNTER);
 }
 
 static void test_wrong_crc_leaves_receiver_untouched(void)
 {
     e2e_receiver_t rx;
-    e2e_receiver_reset(&rx);
+    start(&rx, 2, 14, 1);
     hal_can_frame_t f = sensor_frame(2, 100, -100);
     f.data[0] ^= 1u;
     CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, f.len), E2E_WRONG_CRC);
-    CHECK(!rx.synced);
+    CHECK(rx.wait_for_first_data);
     CHECK_EQ(check_counter(&rx, 2), E2E_INITIAL);
     for (unsigned byte = 0; byte < 8u; ++byte) {
         for (unsigned bit = 0; bit < 8u; ++bit) {
@@ -116,6 +165,7 @@ static void test_wrong_crc_leaves_receiver_untouched(void)
             CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, f.len), E2E_WRONG_CRC);
         }
     }
+    CHECK_EQ(rx.last_valid_counter, 2);
     f = sensor_frame(3, 100, -100);
     CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, 7), E2E_WRONG_CRC); /* wrong DLC */
     CHECK_EQ(e2e_check(&rx, 0x101u, f.data, f.len), E2E_WRONG_CRC); /* other data ID */
@@ -125,12 +175,13 @@ static void test_wrong_crc_leaves_receiver_untouched(void)
 static void test_reset_resynchronises(void)
 {
     e2e_receiver_t rx;
-    e2e_receiver_reset(&rx);
+    start(&rx, 2, 14, 1);
     CHECK_EQ(check_counter(&rx, 0), E2E_INITIAL);
     CHECK_EQ(check_counter(&rx, 1), E2E_OK);
     e2e_receiver_reset(&rx);
     CHECK_EQ(check_counter(&rx, 9), E2E_INITIAL);
     CHECK_EQ(check_counter(&rx, 10), E2E_OK);
+    CHECK_EQ(rx.config.max_delta_counter_init, 2); /* the configuration is kept */
 }
 
 static void test_usable_statuses(void)
@@ -142,6 +193,7 @@ static void test_usable_statuses(void)
     CHECK(!e2e_status_usable(E2E_REPEATED));
     CHECK(!e2e_status_usable(E2E_WRONG_CRC));
     CHECK(!e2e_status_usable(E2E_NO_NEW_DATA));
+    CHECK(!e2e_status_usable(E2E_SYNC));
 }
 
 void run_e2e_tests(void)
@@ -151,6 +203,8 @@ void run_e2e_tests(void)
     RUN(test_frame_crc_covers_id_and_bytes_1_to_7);
     RUN(test_sender_counter_wraps_and_keeps_high_nibble);
     RUN(test_receiver_statuses);
+    RUN(test_max_delta_counter_grows_per_call);
+    RUN(test_sync_after_long_no_new_data);
     RUN(test_wrong_crc_leaves_receiver_untouched);
     RUN(test_reset_resynchronises);
     RUN(test_usable_statuses);

@@ -262,19 +262,38 @@ static void test_periodic_mode(void)
     CHECK_EQ(ecu.sup.overruns, 1);
 }
 
-static void test_slow_step_and_refused_sends_are_counted(void)
+/* A step longer than T is an overrun in periodic mode only: in triggered (lock-step) mode the
+ * sender sets the pace, and the wall-clock step time says nothing about the loop. */
+static void test_slow_step_is_an_overrun_in_periodic_mode_only(void)
 {
-    start(&integrator, ECU_TRIGGERED);
+    start(&integrator, ECU_PERIODIC);
     mock_set_time_per_call(PERIOD_US + 1u);
     (void)step(0, 100, 0);
-    CHECK_EQ(ecu.sup.overruns, 1);
+    CHECK(ecu.sup.overruns >= 1u);
+    CHECK(ecu.steps == 1u);
+    start(&integrator, ECU_TRIGGERED);
+    mock_set_time_per_call(PERIOD_US + 1u);
+    for (uint8_t k = 0; k < 30u; ++k) {
+        (void)step((uint8_t)(k % 15u), 100, 0);
+    }
     mock_set_time_per_call(0);
+    CHECK_EQ(ecu.sup.overruns, 0);
+    CHECK_EQ(ecu.sup.mode, SUP_ACTIVE);
+    ecu_status_t status;
+    CHECK(last_status(&status));
+    CHECK_EQ(status.overruns, 0);
+    CHECK_EQ(status.flags & SUP_FAULT_OVERRUN, 0);
+}
+
+static void test_refused_sends_are_counted(void)
+{
+    start(&integrator, ECU_TRIGGERED);
     mock_set_tx_refuse(true);
     const hal_can_frame_t f = sensor_frame(1, 100, 0);
-    for (unsigned k = 0; k < 9u; ++k) {
+    for (unsigned k = 0; k < 10u; ++k) {
         ecu_on_frame(&ecu, &f);
     }
-    CHECK_EQ(ecu.tx_failures, 10u); /* 9 ForceCmd + the 10th step's EcuStatus */
+    CHECK_EQ(ecu.tx_failures, 11u); /* 10 ForceCmd + the 10th step's EcuStatus */
     mock_set_tx_refuse(false);
 }
 
@@ -377,7 +396,8 @@ void run_ecu_tests(void)
     RUN(test_corrupted_frames_are_not_counted_as_lost);
     RUN(test_silence_watchdog);
     RUN(test_periodic_mode);
-    RUN(test_slow_step_and_refused_sends_are_counted);
+    RUN(test_slow_step_is_an_overrun_in_periodic_mode_only);
+    RUN(test_refused_sends_are_counted);
     RUN(test_invalid_setup_is_refused);
     RUN(test_random_input_never_exceeds_fmax);
 }
