@@ -1,5 +1,6 @@
 """hil.can.e2e: AUTOSAR E2E Profile 1 against published vectors, the independent ``autosar-e2e``
-package (PyPI, its own C implementation) on the DBC's three frames, and our C (firmware/core/e2e.c)."""
+package (PyPI, its own C implementation) on the DBC's three frames, and our C
+(firmware/core/e2e.c)."""
 
 from __future__ import annotations
 
