@@ -8,25 +8,36 @@ GOLDEN_DIR      := $(CODEGEN_BUILD)/golden
 GOLDEN_NAMES    := step random_road square_fullscale square_in_range random_int16 saturating
 GOLDEN_CSV      := $(GOLDEN_NAMES:%=$(GOLDEN_DIR)/%.csv)
 DESIGN_JSON     := $(CODEGEN_BUILD)/design.json
+# What build/codegen was last made from: "path sha256" of VEHICLE. Rewritten (and so newer than
+# everything made before) only when that changes, so switching VEHICLE, or editing the file,
+# rebuilds the reports and golden vectors whatever the mtimes say.
+CODEGEN_STAMP   := $(CODEGEN_BUILD)/vehicle.stamp
 
-.PHONY: regen regen-check test-codegen golden design-json bench-codegen
+.PHONY: regen regen-check test-codegen golden design-json bench-codegen codegen-stamp-check
+
+codegen-stamp-check:
+$(CODEGEN_STAMP): codegen-stamp-check
+	@test -f "$(VEHICLE)" || { echo "codegen: VEHICLE=$(VEHICLE): no such file" >&2; exit 2; }
+	@mkdir -p $(@D)
+	@now="$(VEHICLE) $$(sha256sum < "$(VEHICLE)" | cut -d' ' -f1)"; \
+	if [ ! -f $@ ] || [ "$$(cat $@)" != "$$now" ]; then printf '%s\n' "$$now" > $@; fi
 
 # Writes firmware/generated/ (only files whose content changed are replaced) and build/codegen/.
-regen: $(VENV_STAMP)
+regen: $(VENV_STAMP) $(CODEGEN_STAMP)
 	$(PY) -m codegen --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 
 # Fails (exit 1, naming the files) when firmware/generated/ differs from what regen would write.
-regen-check: $(VENV_STAMP)
+regen-check: $(VENV_STAMP) $(CODEGEN_STAMP)
 	$(PY) -m codegen --check --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) \
 		--build-dir $(CODEGEN_BUILD)
 
 design-json: $(DESIGN_JSON)
-$(DESIGN_JSON): $(CODEGEN_SOURCES)
+$(DESIGN_JSON): $(CODEGEN_SOURCES) $(CODEGEN_STAMP)
 	$(PY) -m codegen --reports-only --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) \
 		--build-dir $(CODEGEN_BUILD)
 
 golden: $(GOLDEN_CSV)
-$(GOLDEN_CSV) &: $(CODEGEN_SOURCES)
+$(GOLDEN_CSV) &: $(CODEGEN_SOURCES) $(CODEGEN_STAMP)
 	$(PY) -m codegen --reports-only --quiet --golden $(GOLDEN_DIR) --vehicle $(VEHICLE) \
 		--dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 

@@ -5,8 +5,9 @@
 SCENARIO   ?=
 CONTROLLER ?= firmware
 HIL_BUS    ?= auto
-# A VEHICLE given on the command line or in the environment means: regenerate for it first.
-HIL_VEHICLE_GIVEN := $(filter command line environment,$(origin VEHICLE))
+# The vehicle firmware/generated/ was emitted from: the sha256 in its banner.
+HIL_GEN_VEHICLE_SHA = sed -n 's/^ \* vehicle .* sha256 \([0-9a-f]*\)$$/\1/p' \
+	$(FW_GEN_DIR)/controller_tables.h
 
 .PHONY: hil test-hil bench-hil
 
@@ -14,8 +15,10 @@ HIL_VEHICLE_GIVEN := $(filter command line environment,$(origin VEHICLE))
 hil: $(VENV_STAMP)
 	@test -n "$(SCENARIO)" || { echo "make hil: SCENARIO=name is required;" \
 		"names: $$($(PY) -m hil list | tr '\n' ' ')" >&2; exit 2; }
-ifneq ($(HIL_VEHICLE_GIVEN),)
-	$(MAKE) --no-print-directory regen VEHICLE=$(VEHICLE)
+	@test -f "$(VEHICLE)" || { echo "make hil: VEHICLE=$(VEHICLE): no such file" >&2; exit 2; }
+ifeq ($(CONTROLLER),firmware)
+	@[ "$$(sha256sum < "$(VEHICLE)" | cut -d' ' -f1)" = "$$($(HIL_GEN_VEHICLE_SHA))" ] || \
+		$(MAKE) --no-print-directory regen VEHICLE=$(VEHICLE)
 endif
 	$(MAKE) --no-print-directory design-json $(if $(filter firmware,$(CONTROLLER)),firmware) \
 		VEHICLE=$(VEHICLE)
