@@ -43,6 +43,7 @@ include codegen/codegen.mk
 include firmware/firmware.mk
 include hil/hil.mk
 include hil/sim.mk
+include tests/fuzz/fuzz.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 demo: system-deps $(VENV_STAMP) regen firmware design-json
@@ -51,7 +52,7 @@ demo: system-deps $(VENV_STAMP) regen firmware design-json
 lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check codegen hil bench tests firmware/ports/cortex-m4
 
-test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
+test: system-deps lint regen-check test-codegen test-firmware fuzz-smoke cross-test test-hil
 	@echo "make test: all suites passed"
 
 # Each part writes build/bench/<part>.json; results.json is their union, keyed by part.

@@ -1,0 +1,49 @@
+# libFuzzer on the ECU's inputs (tests/fuzz/fuzz_ecu.c), with ASan and UBSan. Included by the
+# top-level Makefile (PY, BUILD, VENV_STAMP from there; the FW_* sources from firmware.mk).
+#   make fuzz        time-boxed campaign of at least FUZZ_RUNS executions -> build/fuzz/summary.json
+#   make fuzz-smoke  a few seconds from the committed seeds (part of `make test`)
+# Seeds (tests/fuzz/corpus/): real bench frames as programs of the harness, made by
+# tests/fuzz/seeds.py; a crash is written to build/fuzz/<run>-crashes/ and fails the target.
+
+FUZZ_CC     ?= clang
+FUZZ_OUT    := $(BUILD)/fuzz
+FUZZ_BIN    := $(FUZZ_OUT)/fuzz_ecu
+FUZZ_SEEDS  := tests/fuzz/corpus
+FUZZ_RUNS   ?= 10000000
+FUZZ_MAX_S  ?= 1800
+FUZZ_SMOKE_S ?= 5
+FUZZ_FLAGS  := -std=c99 -Wall -Wextra -Wconversion -Werror -O1 -g -fno-omit-frame-pointer \
+               -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
+# Every supervisor call the ECU makes goes through the harness's transition checks.
+FUZZ_WRAP   := -Wl,--wrap=sup_on_frame,--wrap=sup_on_lost,--wrap=sup_on_silence,--wrap=sup_on_period
+FUZZ_SRCS    = tests/fuzz/fuzz_ecu.c tests/firmware/mock_hal.c $(FW_CORE_SRC) $(FW_GEN_SRC) \
+               $(FW_CODEC_SRC)
+# libFuzzer options of both runs: inputs up to 512 bytes (about 40 frames), the crash artefacts
+# kept, the figures printed for tests/fuzz/summary.py.
+FUZZ_OPTS    = -max_len=512 -print_final_stats=1
+
+.PHONY: fuzz fuzz-smoke
+
+$(FUZZ_BIN): $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR) tests/fuzz/fuzz_ecu.c \
+             tests/firmware/mock_hal.c tests/firmware/mock_hal.h
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_FLAGS) $(FW_INC) -Itests/firmware $(FUZZ_SRCS) $(FUZZ_WRAP) -o $@
+
+# $(1): name of the run, $(2): libFuzzer limits, $(3): executions required.
+define fuzz_run
+	@rm -rf $(FUZZ_OUT)/$(1)-crashes && mkdir -p $(FUZZ_OUT)/$(1)-crashes $(FUZZ_OUT)/$(1)-corpus
+	@echo "fuzz: $(1): $(FUZZ_BIN) $(2)"
+	@$(FUZZ_BIN) $(FUZZ_OPTS) $(2) -artifact_prefix=$(FUZZ_OUT)/$(1)-crashes/ \
+		$(FUZZ_OUT)/$(1)-corpus $(FUZZ_SEEDS) > $(FUZZ_OUT)/$(1).log 2>&1; \
+		echo $$? > $(FUZZ_OUT)/$(1).status
+	$(PY) tests/fuzz/summary.py --log $(FUZZ_OUT)/$(1).log --status $(FUZZ_OUT)/$(1).status \
+		--crashes $(FUZZ_OUT)/$(1)-crashes --min-execs $(3) --out $(FUZZ_OUT)/$(1)-summary.json
+endef
+
+fuzz: $(FUZZ_BIN) $(VENV_STAMP)
+	$(call fuzz_run,fuzz,-runs=$(FUZZ_RUNS) -max_total_time=$(FUZZ_MAX_S),$(FUZZ_RUNS))
+	@cp $(FUZZ_OUT)/fuzz-summary.json $(FUZZ_OUT)/summary.json
+	@echo "make fuzz: figures in $(FUZZ_OUT)/summary.json"
+
+fuzz-smoke: $(FUZZ_BIN) $(VENV_STAMP)
+	$(call fuzz_run,smoke,-max_total_time=$(FUZZ_SMOKE_S),1000)

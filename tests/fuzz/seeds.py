@@ -1,0 +1,73 @@
+"""Write the fuzz harness's seed corpus (tests/fuzz/corpus/) from real bench frames.
+
+SensorFrames are encoded exactly as the bench sends them (the DBC through cantools, then
+:mod:`hil.can.e2e`), from a 2 Hz body motion; each seed is a program of tests/fuzz/fuzz_ecu.c
+(op FRAME = 0: id, DLC, 8 bytes; TICK = 2; SILENCE = 3). Run from the repository root:
+``python tests/fuzz/seeds.py``; the seeds are committed, so this is needed only to change them.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from codegen.files import write_text_atomic
+from hil.can.e2e import E2ESender
+from hil.can.link import load_protocol
+
+CORPUS = Path(__file__).resolve().parent / "corpus"
+FRAME, TICK, SILENCE = 0, 2, 3
+TRIGGERED, PERIODIC = 0, 1
+
+
+def sensor_frames(n: int, db, first_counter: int = 0) -> list[bytes]:
+    msg = db.get_message_by_name("SensorFrame")
+    tx = E2ESender(msg.frame_id, counter=first_counter)
+    frames = []
+    for k in range(n):
+        t = k * 1e-3
+        payload = msg.encode({"SensorCRC": 0, "SensorCounter": 0,
+                              "SuspDefl": 0.02 * math.sin(2 * math.pi * 2 * t),
+                              "BodyAcc": 3.0 * math.cos(2 * math.pi * 2 * t)})
+        frames.append(tx.protect(payload))
+    return frames
+
+
+def frame_op(can_id: int, data: bytes, dlc: int | None = None) -> bytes:
+    return bytes([FRAME, can_id & 0xFF, can_id >> 8, len(data) if dlc is None else dlc]) + \
+        data.ljust(8, b"\0")
+
+
+def program(mode: int, frames: list[bytes], can_id: int = 0x100, tick: bool = False) -> bytes:
+    ops = b"".join(frame_op(can_id, f) + (bytes([TICK | (4 << 3)]) if tick else b"")
+                   for f in frames)
+    return bytes([mode]) + ops
+
+
+def seeds() -> dict[str, bytes]:
+    db = load_protocol()
+    good = sensor_frames(40, db)
+    bad_crc = bytearray(good[20])
+    bad_crc[0] ^= 0x5A
+    later = sensor_frames(40, db, first_counter=(good[-1][1] + 1) % 15)
+    return {
+        "single-sensor-frame": program(TRIGGERED, good[:1]),
+        "triggered-40-frames": program(TRIGGERED, good),
+        "periodic-40-frames": program(PERIODIC, good, tick=True),
+        "triggered-bad-crc-then-silence": program(TRIGGERED, good[:20] + [bytes(bad_crc)])
+        + bytes([SILENCE | (3 << 3)]) + program(TRIGGERED, later)[1:],
+        "periodic-gap-and-repeat": program(PERIODIC, good[:10] + good[9:10] + good[13:30],
+                                           tick=True),
+        "force-and-status-ids": bytes([TRIGGERED]) + frame_op(0x200, good[0])
+        + frame_op(0x300, good[1]) + frame_op(0x100, good[2], dlc=7),
+    }
+
+
+def main() -> None:
+    for name, data in seeds().items():
+        write_text_atomic(CORPUS / name, data.decode("latin-1"), encoding="latin-1")
+        print(f"{CORPUS / name}: {len(data)} bytes")
+
+
+if __name__ == "__main__":
+    main()
