@@ -48,7 +48,7 @@ def summarise(log: str, status: int, crash_files: list[str], min_execs: int) -> 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--log", type=Path, required=True)
-    p.add_argument("--status", type=Path, required=True, help="file holding libFuzzer's exit status")
+    p.add_argument("--status", type=Path, required=True, help="file with libFuzzer's exit status")
     p.add_argument("--crashes", type=Path, required=True, help="directory of crash artefacts")
     p.add_argument("--min-execs", type=int, required=True)
     p.add_argument("--out", type=Path, required=True)
