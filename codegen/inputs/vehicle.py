@@ -304,4 +304,8 @@ def load_vehicle(path: str | Path = DEFAULT_VEHICLE) -> Vehicle:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise VehicleFileError(f"{path}: cannot read vehicle file: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        raise VehicleFileError(f"{path}: cannot read vehicle file: line {line}: not UTF-8 text "
+                               f"(byte {exc.object[exc.start]:#04x})") from None
     return parse_vehicle(text, path)

@@ -239,7 +239,11 @@ def read_profile_csv(path: str | Path) -> TabulatedProfile:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise RoadError(f"{path}: cannot read road profile: {exc}") from exc
-    rows = list(csv.reader(text.splitlines()))
+    reader = csv.reader(text.splitlines())
+    try:
+        rows = list(reader)
+    except csv.Error as exc:  # e.g. a field beyond the csv module's size limit
+        raise RoadError(f"{path}:{reader.line_num}: not a CSV row: {exc}") from None
     header = ["distance_m", "height_m"]
     if not rows or [c.strip() for c in rows[0]] != header:
         got = ",".join(rows[0]) if rows else "an empty file"
