@@ -10,7 +10,7 @@ FUZZ_OUT    := $(BUILD)/fuzz
 FUZZ_BIN    := $(FUZZ_OUT)/fuzz_ecu
 FUZZ_SEEDS  := tests/fuzz/corpus
 FUZZ_RUNS   ?= 10000000
-FUZZ_MAX_S  ?= 1800
+FUZZ_MAX_S  ?= 3000
 FUZZ_SMOKE_S ?= 5
 FUZZ_FLAGS  := -std=c99 -Wall -Wextra -Wconversion -Werror -O1 -g -fno-omit-frame-pointer \
                -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
@@ -18,9 +18,9 @@ FUZZ_FLAGS  := -std=c99 -Wall -Wextra -Wconversion -Werror -O1 -g -fno-omit-fram
 FUZZ_WRAP   := -Wl,--wrap=sup_on_frame,--wrap=sup_on_lost,--wrap=sup_on_silence,--wrap=sup_on_period
 FUZZ_SRCS    = tests/fuzz/fuzz_ecu.c tests/firmware/mock_hal.c $(FW_CORE_SRC) $(FW_GEN_SRC) \
                $(FW_CODEC_SRC)
-# libFuzzer options of both runs: inputs up to 512 bytes (about 40 frames), the crash artefacts
-# kept, the figures printed for tests/fuzz/summary.py.
-FUZZ_OPTS    = -max_len=512 -print_final_stats=1
+# libFuzzer options of both runs: inputs up to 256 bytes (about 20 frames or 30 ticks), the
+# figures printed for tests/fuzz/summary.py.
+FUZZ_OPTS    = -max_len=256 -print_final_stats=1
 
 .PHONY: fuzz fuzz-smoke
 

@@ -57,8 +57,9 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     n_status = (n - 1) // 10
     assert frames["status_received"] == n_status
     status = result["ecu_status"]
-    # Loop overruns (bit 4) are the ECU's own step time on this CPU, not a protocol fault.
-    assert status["mode"] == "ACTIVE" and status["fault_flags"] & ~0x10 == 0, status
+    # Lock-step (triggered mode): the bench sets the pace, so no step counts as an overrun.
+    assert status["mode"] == "ACTIVE" and status["fault_flags"] == 0, status
+    assert status["overruns"] == 0, status
     assert (status["rejected_frames"], status["missed_frames"]) == (0, 0), status
     verdicts = {k: v for k, v in result["constraints"].items() if k.endswith("_ok")}
     assert len(verdicts) == 3 and all(verdicts.values()), result["constraints"]
