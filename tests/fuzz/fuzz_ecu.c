@@ -11,7 +11,9 @@
  *     3 SILENCE   advance the clock by (a + 1) * 100 ms, then a tick or idle (the watchdog)
  *     4 SLOW      every hal_time_us() call advances the clock by a * 100 us from now on
  *     5 REFUSE    hal_can_send() refuses while a is odd
- *     6, 7        as FRAME, with the CRC then made correct for the frame's own id
+ *     6 FIXED     as FRAME, with the CRC then made correct for the frame's own id
+ *     7 BURST     2a + 2 SENSOR frames with the last SENSOR's data, counters continuing (long good
+ *                 runs in few bytes: RECOVERY needs 50 good periods)
  *
  * Properties checked after every op (abort() on a violation, which libFuzzer reports as a crash):
  *   - every ForceCmd sent has |Force| <= Fmax, a correct CRC and the next alive counter;
@@ -231,12 +233,30 @@ static void wait_and_poll(uint32_t us)
     }
 }
 
+static uint8_t sensor_data[8];
+
+/* One SensorFrame with sensor_data, the counter *counter and a good CRC (then a tick in periodic
+ * mode); advances the counter. */
+static void send_sensor(uint8_t *counter)
+{
+    hal_can_frame_t frame = {SUSPENSION_SENSOR_FRAME_FRAME_ID, E2E_FRAME_LEN, {0}};
+    memcpy(frame.data, sensor_data, 8u);
+    frame.data[1] = (uint8_t)((frame.data[1] & 0xF0u) | *counter);
+    frame.data[0] = e2e_frame_crc((uint16_t)frame.id, frame.data);
+    *counter = (uint8_t)((*counter + 1u) % E2E_COUNTER_MODULUS);
+    deliver(&frame);
+    if (ecu.config.run_mode == ECU_PERIODIC) {
+        wait_and_poll(PERIOD_US);
+    }
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     if (size < 1u) {
         return 0;
     }
     start((data[0] & 1u) ? ECU_PERIODIC : ECU_TRIGGERED);
+    memset(sensor_data, 0, sizeof sensor_data);
     uint8_t sensor_counter = 0;
     size_t i = 1;
     while (i < size) {
@@ -247,7 +267,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         const uint32_t steps_before = ecu.steps;
         const int32_t force_before = magnitude(ecu.force_raw);
         hal_can_frame_t frame = {0, 0, {0}};
-        if (kind == 0u || kind >= 6u) {
+        if (kind == 0u || kind == 6u) {
             if (size - i < 11u) {
                 break;
             }
@@ -255,7 +275,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             frame.len = data[i + 2u] & 0x0Fu;
             memcpy(frame.data, &data[i + 3u], 8u);
             i += 11u;
-            if (kind >= 6u && frame.len == E2E_FRAME_LEN) {
+            if (kind == 6u && frame.len == E2E_FRAME_LEN) {
                 frame.data[0] = e2e_frame_crc((uint16_t)frame.id, frame.data);
             }
             deliver(&frame);
@@ -263,18 +283,20 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (size - i < 8u) {
                 break;
             }
-            frame.id = SUSPENSION_SENSOR_FRAME_FRAME_ID;
-            frame.len = E2E_FRAME_LEN;
-            memcpy(frame.data, &data[i], 8u);
+            memcpy(sensor_data, &data[i], 8u);
             i += 8u;
             sensor_counter = (uint8_t)((sensor_counter + a) % E2E_COUNTER_MODULUS);
-            frame.data[1] = (uint8_t)((frame.data[1] & 0xF0u) | sensor_counter);
-            frame.data[0] = e2e_frame_crc((uint16_t)frame.id, frame.data);
-            sensor_counter = (uint8_t)((sensor_counter + 1u) % E2E_COUNTER_MODULUS);
-            deliver(&frame);
-            if (ecu.config.run_mode == ECU_PERIODIC) {
-                wait_and_poll(PERIOD_US);
+            send_sensor(&sensor_counter);
+        } else if (kind == 7u) {
+            for (unsigned k = 0; k < 2u * a + 2u; ++k) {
+                mock_tx_clear();
+                const uint32_t burst_steps = ecu.steps;
+                const int32_t burst_force = magnitude(ecu.force_raw);
+                send_sensor(&sensor_counter);
+                check_sent();
+                check_ramp(burst_steps, burst_force);
             }
+            continue; /* checked frame by frame */
         } else if (kind == 2u) {
             wait_and_poll((uint32_t)a * PERIOD_US / 4u + 1u);
         } else if (kind == 3u) {

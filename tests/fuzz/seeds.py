@@ -2,7 +2,8 @@
 
 SensorFrames are encoded exactly as the bench sends them (the DBC through cantools, then
 :mod:`hil.can.e2e`), from a 2 Hz body motion; each seed is a program of tests/fuzz/fuzz_ecu.c
-(op FRAME = 0: id, DLC, 8 bytes; TICK = 2; SILENCE = 3). Run from the repository root:
+(op FRAME = 0: id, DLC, 8 bytes; SENSOR = 1: 8 bytes; TICK = 2; SILENCE = 3;
+BURST = 7); every seed fits the campaign's 256-byte inputs. Run from the repository root:
 ``python tests/fuzz/seeds.py``; the seeds are committed, so this is needed only to change them.
 """
 
@@ -16,7 +17,7 @@ from hil.can.e2e import E2ESender
 from hil.can.link import load_protocol
 
 CORPUS = Path(__file__).resolve().parent / "corpus"
-FRAME, TICK, SILENCE = 0, 2, 3
+FRAME, SENSOR, TICK, SILENCE, BURST = 0, 1, 2, 3, 7
 TRIGGERED, PERIODIC = 0, 1
 
 
@@ -46,20 +47,27 @@ def program(mode: int, frames: list[bytes], can_id: int = 0x100, tick: bool = Fa
 
 def seeds() -> dict[str, bytes]:
     db = load_protocol()
-    good = sensor_frames(40, db)
-    bad_crc = bytearray(good[20])
+    good = sensor_frames(20, db)
+    bad_crc = bytearray(good[10])
     bad_crc[0] ^= 0x5A
-    later = sensor_frames(40, db, first_counter=(good[-1][1] + 1) % 15)
+    later = sensor_frames(8, db, first_counter=(good[-1][1] + 1) % 15)
+    # a real frame as SENSOR data, then 2 * 31 + 2 = 64 more with counters continuing
+    long_run = bytes([SENSOR]) + good[5] + bytes([BURST | (31 << 3)])
     return {
         "single-sensor-frame": program(TRIGGERED, good[:1]),
-        "triggered-40-frames": program(TRIGGERED, good),
-        "periodic-40-frames": program(PERIODIC, good, tick=True),
-        "triggered-bad-crc-then-silence": program(TRIGGERED, good[:20] + [bytes(bad_crc)])
+        "triggered-20-frames": program(TRIGGERED, good),
+        "periodic-18-frames": program(PERIODIC, good[:18], tick=True),
+        "triggered-bad-crc-then-silence": program(TRIGGERED, good[:10] + [bytes(bad_crc)])
         + bytes([SILENCE | (3 << 3)]) + program(TRIGGERED, later)[1:],
-        "periodic-gap-and-repeat": program(PERIODIC, good[:10] + good[9:10] + good[13:30],
+        "periodic-gap-and-repeat": program(PERIODIC, good[:8] + good[7:8] + good[11:18],
                                            tick=True),
         "force-and-status-ids": bytes([TRIGGERED]) + frame_op(0x200, good[0])
         + frame_op(0x300, good[1]) + frame_op(0x100, good[2], dlc=7),
+        # ACTIVE, three empty periods -> FAILSAFE, then a long good run -> RECOVERY -> ACTIVE
+        "periodic-fault-and-recovery": bytes([PERIODIC]) + long_run + bytes([TICK | (4 << 3)]) * 3
+        + bytes([BURST | (31 << 3)]),
+        "triggered-silence-and-recovery": bytes([TRIGGERED]) + long_run
+        + bytes([SILENCE | (3 << 3)]) + bytes([BURST | (31 << 3)]),
     }
 
 
