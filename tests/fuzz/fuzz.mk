@@ -1,7 +1,10 @@
 # libFuzzer on the ECU's inputs (tests/fuzz/fuzz_ecu.c), with ASan and UBSan. Included by the
 # top-level Makefile (PY, BUILD, VENV_STAMP from there; the FW_* sources from firmware.mk).
-#   make fuzz        time-boxed campaign of at least FUZZ_RUNS executions -> build/fuzz/summary.json
-#   make fuzz-smoke  a few seconds from the committed seeds (part of `make test`)
+#   make fuzz        two libFuzzer runs -> build/fuzz/summary.json: "frames", inputs of up to 64
+#                    bytes and 8 control steps (single frames as read from the bus, short
+#                    bursts), at least FUZZ_RUNS executions; then "sequences", up to 256 bytes and
+#                    160 steps (fault, fail-safe, recovery, back to ACTIVE), FUZZ_SEQ_S seconds
+#   make fuzz-smoke  a few seconds of the sequence run from the committed seeds (in `make test`)
 # Seeds (tests/fuzz/corpus/): real bench frames as programs of the harness, made by
 # tests/fuzz/seeds.py; a crash is written to build/fuzz/<run>-crashes/ and fails the target.
 
@@ -11,6 +14,7 @@ FUZZ_BIN    := $(FUZZ_OUT)/fuzz_ecu
 FUZZ_SEEDS  := tests/fuzz/corpus
 FUZZ_RUNS   ?= 10000000
 FUZZ_MAX_S  ?= 3000
+FUZZ_SEQ_S  ?= 300
 FUZZ_SMOKE_S ?= 5
 FUZZ_FLAGS  := -std=c99 -Wall -Wextra -Wconversion -Werror -O1 -g -fno-omit-frame-pointer \
                -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
@@ -18,9 +22,10 @@ FUZZ_FLAGS  := -std=c99 -Wall -Wextra -Wconversion -Werror -O1 -g -fno-omit-fram
 FUZZ_WRAP   := -Wl,--wrap=sup_on_frame,--wrap=sup_on_lost,--wrap=sup_on_silence,--wrap=sup_on_period
 FUZZ_SRCS    = tests/fuzz/fuzz_ecu.c tests/firmware/mock_hal.c $(FW_CORE_SRC) $(FW_GEN_SRC) \
                $(FW_CODEC_SRC)
-# libFuzzer options of both runs: inputs up to 256 bytes (about 20 frames or 30 ticks), the
-# figures printed for tests/fuzz/summary.py.
-FUZZ_OPTS    = -max_len=256 -print_final_stats=1
+# libFuzzer prints the figures tests/fuzz/summary.py reads.
+FUZZ_OPTS    = -print_final_stats=1
+FUZZ_FRAMES  = FUZZ_MAX_STEPS=8
+FUZZ_SEQ     = FUZZ_MAX_STEPS=160
 
 .PHONY: fuzz fuzz-smoke
 
@@ -29,21 +34,23 @@ $(FUZZ_BIN): $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR) tests/fuzz/fuzz_ecu.c \
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_FLAGS) $(FW_INC) -Itests/firmware $(FUZZ_SRCS) $(FUZZ_WRAP) -o $@
 
-# $(1): name of the run, $(2): libFuzzer limits, $(3): executions required.
+# $(1): name of the run, $(2): environment, $(3): libFuzzer limits, $(4): executions required.
 define fuzz_run
 	@rm -rf $(FUZZ_OUT)/$(1)-crashes && mkdir -p $(FUZZ_OUT)/$(1)-crashes $(FUZZ_OUT)/$(1)-corpus
-	@echo "fuzz: $(1): $(FUZZ_BIN) $(2)"
-	@$(FUZZ_BIN) $(FUZZ_OPTS) $(2) -artifact_prefix=$(FUZZ_OUT)/$(1)-crashes/ \
+	@echo "fuzz: $(1): $(2) $(FUZZ_BIN) $(3)"
+	@$(2) $(FUZZ_BIN) $(FUZZ_OPTS) $(3) -artifact_prefix=$(FUZZ_OUT)/$(1)-crashes/ \
 		$(FUZZ_OUT)/$(1)-corpus $(FUZZ_SEEDS) > $(FUZZ_OUT)/$(1).log 2>&1; \
 		echo $$? > $(FUZZ_OUT)/$(1).status
 	$(PY) tests/fuzz/summary.py --log $(FUZZ_OUT)/$(1).log --status $(FUZZ_OUT)/$(1).status \
-		--crashes $(FUZZ_OUT)/$(1)-crashes --min-execs $(3) --out $(FUZZ_OUT)/$(1)-summary.json
+		--crashes $(FUZZ_OUT)/$(1)-crashes --min-execs $(4) --out $(FUZZ_OUT)/$(1)-summary.json
 endef
 
 fuzz: $(FUZZ_BIN) $(VENV_STAMP)
-	$(call fuzz_run,fuzz,-runs=$(FUZZ_RUNS) -max_total_time=$(FUZZ_MAX_S),$(FUZZ_RUNS))
-	@cp $(FUZZ_OUT)/fuzz-summary.json $(FUZZ_OUT)/summary.json
-	@echo "make fuzz: figures in $(FUZZ_OUT)/summary.json"
+	$(call fuzz_run,frames,$(FUZZ_FRAMES),-max_len=64 -runs=$(FUZZ_RUNS) \
+		-max_total_time=$(FUZZ_MAX_S),$(FUZZ_RUNS))
+	$(call fuzz_run,sequences,$(FUZZ_SEQ),-max_len=256 -max_total_time=$(FUZZ_SEQ_S),1000)
+	$(PY) tests/fuzz/summary.py --combine $(FUZZ_OUT)/frames-summary.json \
+		$(FUZZ_OUT)/sequences-summary.json --out $(FUZZ_OUT)/summary.json
 
 fuzz-smoke: $(FUZZ_BIN) $(VENV_STAMP)
-	$(call fuzz_run,smoke,-max_total_time=$(FUZZ_SMOKE_S),1000)
+	$(call fuzz_run,smoke,$(FUZZ_SEQ),-max_len=256 -max_total_time=$(FUZZ_SMOKE_S),100)

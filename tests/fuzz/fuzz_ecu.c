@@ -39,6 +39,9 @@
 #define TIMEOUT_US 200000u
 
 static ecu_t ecu;
+/* Control steps one input may run (environment FUZZ_MAX_STEPS, default 160): bounds the cost of
+ * an execution, so a campaign can weigh many short inputs against fewer deep sequences. */
+static uint32_t max_steps = 160u;
 
 static void violated(const char *what)
 {
@@ -250,6 +253,24 @@ static void send_sensor(uint8_t *counter)
     }
 }
 
+int LLVMFuzzerInitialize(int *argc, char ***argv);
+int LLVMFuzzerInitialize(int *argc, char ***argv)
+{
+    (void)argc;
+    (void)argv;
+    const char *env = getenv("FUZZ_MAX_STEPS");
+    if (env != NULL) {
+        char *end = NULL;
+        const unsigned long n = strtoul(env, &end, 10);
+        if (end == env || *end != '\0' || n == 0u || n > 100000u) {
+            fprintf(stderr, "fuzz_ecu: FUZZ_MAX_STEPS must be 1..100000, got '%s'\n", env);
+            exit(2);
+        }
+        max_steps = (uint32_t)n;
+    }
+    return 0;
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     if (size < 1u) {
@@ -259,7 +280,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memset(sensor_data, 0, sizeof sensor_data);
     uint8_t sensor_counter = 0;
     size_t i = 1;
-    while (i < size) {
+    while (i < size && ecu.steps < max_steps) {
         const uint8_t op = data[i++];
         const uint8_t kind = op & 7u;
         const uint8_t a = op >> 3;
@@ -288,7 +309,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             sensor_counter = (uint8_t)((sensor_counter + a) % E2E_COUNTER_MODULUS);
             send_sensor(&sensor_counter);
         } else if (kind == 7u) {
-            for (unsigned k = 0; k < 2u * a + 2u; ++k) {
+            for (unsigned k = 0; k < 2u * a + 2u && ecu.steps < max_steps; ++k) {
                 mock_tx_clear();
                 const uint32_t burst_steps = ecu.steps;
                 const int32_t burst_force = magnitude(ecu.force_raw);

@@ -1,5 +1,5 @@
-"""Summarise one libFuzzer run (tests/fuzz/fuzz.mk) as JSON; exit 1 when it found a crash, ended
-abnormally or ran fewer executions than required.
+"""Summarise a libFuzzer run (tests/fuzz/fuzz.mk) as JSON; exit 1 when it found a crash, ended
+abnormally or ran fewer executions than required. ``--combine`` merges the runs' summaries.
 
 Reads libFuzzer's ``-print_final_stats=1`` lines (``stat::number_of_executed_units``, ...), its
 last ``cov:``/``ft:`` status line and the crash artefacts it wrote.
@@ -8,6 +8,7 @@ last ``cov:``/``ft:`` status line and the crash artefacts it wrote.
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 from pathlib import Path
@@ -45,14 +46,33 @@ def summarise(log: str, status: int, crash_files: list[str], min_execs: int) -> 
     return doc
 
 
+def combine(paths: list[Path]) -> dict:
+    """One document of several runs' summaries: totals, and each run under its name."""
+    runs = {path.stem.removesuffix("-summary"): json.loads(path.read_text()) for path in paths}
+    return {"executions": sum(r["executions"] for r in runs.values()),
+            "crashes": sum(r["crashes"] for r in runs.values()),
+            "passed": all(r["passed"] for r in runs.values()),
+            "runs": runs}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--log", type=Path, required=True)
-    p.add_argument("--status", type=Path, required=True, help="file with libFuzzer's exit status")
-    p.add_argument("--crashes", type=Path, required=True, help="directory of crash artefacts")
-    p.add_argument("--min-execs", type=int, required=True)
+    p.add_argument("--log", type=Path)
+    p.add_argument("--status", type=Path, help="file with libFuzzer's exit status")
+    p.add_argument("--crashes", type=Path, help="directory of crash artefacts")
+    p.add_argument("--min-execs", type=int)
+    p.add_argument("--combine", type=Path, nargs="+", metavar="SUMMARY",
+                   help="instead: merge these run summaries into --out")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
+    if args.combine:
+        doc = combine(args.combine)
+        write_json(args.out, doc)
+        print(f"fuzz: {doc['executions']} executions, {doc['crashes']} crashes in "
+              f"{len(doc['runs'])} runs -> {args.out}")
+        return 0 if doc["passed"] else 1
+    if None in (args.log, args.status, args.crashes, args.min_execs):
+        p.error("--log, --status, --crashes and --min-execs are required for one run")
     crashes = sorted(str(f) for f in args.crashes.glob("*") if f.is_file())
     doc = summarise(args.log.read_text(errors="replace"), int(args.status.read_text().strip()),
                     crashes, args.min_execs)
