@@ -128,3 +128,17 @@ def test_stamp_records_path_and_hash(build, other_vehicle):
     path, digest = (build_dir / "codegen" / "vehicle.stamp").read_text().split()
     assert path == str(other_vehicle) and digest == load_vehicle(other_vehicle).sha256
 
+
+
+def test_make_hil_regenerates_only_for_another_vehicle(build, other_vehicle):
+    """`make hil` (firmware controller) regenerates firmware/generated/ when its banner's vehicle
+    hash is not VEHICLE's, and only then (make -n: recursive makes print what they would do)."""
+    make, runs, _ = build
+    other = make("-n", "hil", "SCENARIO=bump", vehicle=str(other_vehicle))
+    assert other.returncode == 0, other.stderr
+    # regen's command (design-json's has --reports-only first)
+    assert re.search(rf"-m codegen --vehicle {re.escape(str(other_vehicle))} --dbc", other.stdout)
+    same = make("-n", "hil", "SCENARIO=bump")
+    assert same.returncode == 0, same.stderr
+    assert not re.search(r"-m codegen --vehicle \S+ --dbc", same.stdout), same.stdout
+    assert runs() == []  # nothing was run for real
