@@ -44,6 +44,7 @@ include firmware/firmware.mk
 include hil/hil.mk
 include hil/sim.mk
 include bench/bench.mk
+include tests/fuzz/fuzz.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 demo: system-deps $(VENV_STAMP) regen firmware design-json
@@ -52,7 +53,7 @@ demo: system-deps $(VENV_STAMP) regen firmware design-json
 lint: $(VENV_STAMP)
 	$(VENV)/bin/ruff check codegen hil bench tests
 
-test: system-deps lint test-layout regen-check test-codegen test-firmware cross-test test-hil
+test: system-deps lint test-layout regen-check test-codegen test-firmware fuzz-smoke cross-test test-hil
 	@echo "make test: all suites passed"
 
 # Package layout (no import cycle, stages in data-flow order) and the bench merge: milliseconds.
