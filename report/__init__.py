@@ -1,0 +1,1 @@
+"""``python -m report``: the paper's evaluation reproduced and extended, in docs/results.md."""

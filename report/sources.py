@@ -1,0 +1,136 @@
+"""What the report reads besides its own runs: the design summary, the firmware's bench runs over
+CAN and the robustness and fault summaries other commands write.
+
+Firmware runs. The headline runs (``class-b-30`` and ``bump``) of the firmware over CAN are reused
+from build/hil/ when they belong to the current design: the firmware computes exactly what the
+in-process fixed-point model computes (the bench's bit-exactness contract), so a run of the
+current tables on the same road and noise has the same RMS values as the report's own fixed-point
+run, to rounding of the sums. A run that differs is stale (other tables, vehicle or bench) and is
+made again with ``python -m hil demo --controllers firmware`` (both scenarios in one VM).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+HEADLINE = ("class-b-30", "bump")
+SAME_RUN_REL_TOL = 1e-9
+# Other commands' results the report includes when present; what makes each, and its cost.
+EXTERNAL = {
+    "robustness": ("codegen/robustness.json", "make design-json (python -m codegen)"),
+    "robust_bench": ("hil/robust/summary.json", "make robust (bus runs in the VM, minutes)"),
+    "faults": ("hil/faults/summary.json", "make faults (bus runs in the VM, minutes)"),
+}
+
+
+class SourceError(ValueError):
+    """An input file missing or malformed; the message names the file and field."""
+
+
+def read_json(path: Path, what: str) -> dict:
+    """A JSON object from ``path``; SourceError naming the file otherwise."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SourceError(f"{path}: not found ({what})") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SourceError(f"{path}: cannot read {what}: {exc}") from None
+    if not isinstance(doc, dict):
+        raise SourceError(f"{path}: {what} must be a JSON object")
+    return doc
+
+
+def linear_metrics(summary: dict, path: Path) -> dict:
+    """summary.json's design.linear_metrics, checked to hold passive, c1, c2 and lqg."""
+    try:
+        metrics = summary["design"]["linear_metrics"]
+    except (KeyError, TypeError):
+        raise SourceError(f"{path}: design.linear_metrics: missing (run `make design-json`)") \
+            from None
+    for name in ("passive", "c1", "c2", "lqg"):
+        entry = metrics.get(name) if isinstance(metrics, dict) else None
+        if not isinstance(entry, dict) or "rms" not in entry or "bump_peak" not in entry:
+            raise SourceError(f"{path}: design.linear_metrics.{name}: missing rms or bump_peak")
+    return metrics
+
+
+@dataclass
+class FirmwareRuns:
+    """metrics.json of the firmware runs by scenario, how they were obtained, and problems."""
+
+    metrics: dict[str, dict]
+    how: str
+    problem: str | None = None
+
+
+def _matches(doc: dict, reference: dict[str, float], vehicle_sha: str, duration: float) -> str | None:
+    """None if ``doc`` is a firmware run of the current design, else why not."""
+    if doc.get("controller") != "firmware":
+        return f"controller {doc.get('controller')!r}, not the firmware"
+    if doc.get("vehicle", {}).get("sha256") != vehicle_sha:
+        return "made from another vehicle file"
+    if doc.get("seed") != 0 or not math.isclose(doc.get("duration_s", -1), duration,
+                                                rel_tol=1e-9):
+        return "other seed or duration than the report's run"
+    rms = doc.get("rms", {})
+    for key, want in reference.items():
+        got = rms.get(key)
+        if not isinstance(got, int | float) or abs(got - want) > SAME_RUN_REL_TOL * max(
+                abs(want), 1e-12):
+            return (f"RMS {key} {got!r} differs from the current fixed-point model's "
+                    f"{want!r} (other tables or bench)")
+    return None
+
+
+def firmware_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_sha: str,
+                  durations: dict[str, float], rerun: list[str] | None) -> FirmwareRuns:
+    """The headline firmware runs: reused when current, else re-run once with ``rerun`` (argv of
+    ``python -m hil demo ...``; None: never run the bus, report what is missing)."""
+    def look() -> tuple[dict[str, dict], dict[str, str]]:
+        found, why = {}, {}
+        for name in HEADLINE:
+            path = build / "hil" / name / "metrics.json"
+            try:
+                doc = read_json(path, "firmware run")
+            except SourceError as exc:
+                why[name] = str(exc)
+                continue
+            reason = _matches(doc, reference[name], vehicle_sha, durations[name])
+            if reason is None:
+                found[name] = doc
+            else:
+                why[name] = f"{path}: {reason}"
+        return found, why
+
+    found, why = look()
+    if not why:
+        return FirmwareRuns(found, "reused build/hil/{class-b-30,bump}/metrics.json: current "
+                                   "(bit-identical RMS to the fixed-point model)")
+    if rerun is None:
+        return FirmwareRuns(found, "not run (--bus none)", "; ".join(why.values()))
+    print("report: firmware runs over CAN: " + "; ".join(why.values()) + f"\n  running: "
+          f"{' '.join(rerun)}", file=sys.stderr, flush=True)
+    proc = subprocess.run(rerun, check=False)
+    found, why = look()
+    how = f"made by `{' '.join(Path(a).name if i == 0 else a for i, a in enumerate(rerun))}`"
+    if why:
+        return FirmwareRuns(found, how, f"exit {proc.returncode}; " + "; ".join(why.values()))
+    return FirmwareRuns(found, how)
+
+
+def external(build: Path) -> dict[str, tuple[Path, dict | None, str]]:
+    """{key: (path, contents or None, the command that makes it)} for :data:`EXTERNAL`."""
+    out = {}
+    for key, (rel, command) in EXTERNAL.items():
+        path = build / rel
+        try:
+            doc = read_json(path, key)
+        except SourceError:
+            doc = None
+        out[key] = (path, doc, command)
+    return out
