@@ -27,6 +27,8 @@ help:
 	@echo "make cross-test  the control core on an emulated Cortex-M4 against the host build"
 	@echo "make hil SCENARIO=name [VEHICLE=file]   one bench run over CAN"
 	@echo "make bench       speed and size figures into build/bench/results.json"
+	@echo "make report      docs/results.md, its figures and README's results table"
+	@echo "make report-check fail when docs/results.md or README's results table is stale"
 
 # Debian packages (compilers, QEMU, a kernel with vcan, can-utils): installed when missing.
 system-deps:
@@ -43,15 +45,17 @@ include codegen/codegen.mk
 include firmware/firmware.mk
 include hil/hil.mk
 include hil/sim.mk
+include report/report.mk
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 demo: system-deps $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP)
-	$(VENV)/bin/ruff check codegen hil bench tests firmware/ports/cortex-m4
+	$(VENV)/bin/ruff check codegen hil bench report tests firmware/ports/cortex-m4
 
-test: system-deps lint regen-check test-codegen test-firmware cross-test test-hil
+test: system-deps lint regen-check report-check test-codegen test-firmware cross-test test-hil \
+	test-report
 	@echo "make test: all suites passed"
 
 # Each part writes build/bench/<part>.json; results.json is their union, keyed by part.

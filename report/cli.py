@@ -57,7 +57,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if summary.get("vehicle_sha256") != vehicle.sha256:
             raise sources.SourceError(f"{summary_path}: vehicle_sha256: made from another "
                                       f"vehicle file than {vehicle.path}")
-        rerun = None if args.bus == "none" else [
+        # --quick runs are shorter than the bench's: a firmware run could never match them
+        rerun = None if args.bus == "none" or args.quick else [
             sys.executable, "-m", "hil", "demo", "--controllers", "firmware", "--no-plots",
             "--bus", "auto", "--vehicle", str(args.vehicle), "--design", str(args.design)]
         inputs = compose.Inputs(vehicle, design, json.loads(Path(args.design).read_text()),

@@ -27,6 +27,7 @@ from codegen.model.quarter_car import quarter_car
 from codegen.model.variants import Variant
 from hil.sim.controllers import Design
 from hil.sim.metrics import body_acc_psd
+from hil.sim.road import RandomProfile
 from report import figures, frequency, paper, provenance, sims, sources, tradeoff
 from report.tables import json_view, num, pct, table
 
@@ -35,7 +36,8 @@ TITLES = {"passive": "passive", "c1": "C1, H∞ (this tool)", "c2": "C2, frequen
           "lqg": "LQG / H2, same sensors"}
 # The paper's Sec. 4.3 robustness models: sprung mass and spring rate both up / both down (its
 # text prints d_ms = 0.4, d_ks = 0.1 for both models; the signs are lost in print).
-PAPER_MODELS = {"model 1: ms +40 %, ks +10 %": (0.4, 0.1), "model 2: ms −40 %, ks −10 %": (-0.4, -0.1)}
+PAPER_MODELS = {"model 1: ms +40 %, ks +10 %": (0.4, 0.1),
+                "model 2: ms −40 %, ks −10 %": (-0.4, -0.1)}
 FIGURE_DIR = "results"
 PSD_FIGURES = {"class-c-accel": 14, "class-b-accel": 15}  # the paper's figure numbers
 
@@ -48,11 +50,12 @@ class Settings:
     accel_s: float | None = None
     family_decades: tuple[float, ...] = tradeoff.GRID_DECADES
     front_scales: tuple[float, ...] = tradeoff.FRONT_SCALES
+    stroke_front_scales: tuple[float, ...] = tradeoff.STROKE_FRONT_SCALES
     freq_points: int = 500
 
 
 QUICK = Settings(class_b_s=2.0, accel_s=2.0, family_decades=(-1.0, 0.0), front_scales=(0.8, 1.2),
-                 freq_points=50)
+                 stroke_front_scales=(0.3, 0.6), freq_points=50)
 
 
 @dataclass
@@ -155,8 +158,9 @@ def compute(inp: Inputs, fig_dir: Path) -> Computed:
     bound = tradeoff.dual_bound(plant, multiple)
     backoff = inp.summary["design"].get("designs", {}).get("c1", {}).get("backoff")
     family = tradeoff.weight_family(plant, v, multiple, backoff, s.family_decades)
-    fronts = {q: tradeoff.bound_front(plant, v, multiple, q, s.front_scales)
-              for q in ("tire_load_N", "stroke_m")}
+    fronts = {q: tradeoff.bound_front(plant, v, multiple, q, scales)
+              for q, scales in (("tire_load_N", s.front_scales),
+                                ("stroke_m", s.stroke_front_scales))}
     panels = []
     for q, xlabel, limit in (("tire_load_N", "RMS dynamic tyre load (N)", v.static_load),
                              ("stroke_m", "RMS suspension stroke (mm)", v.s_max)):
@@ -222,6 +226,8 @@ def section_tables(inp: Inputs, c: Computed) -> str:
     paper_head = ["", "RMS body acc. (m/s²)", "RMS susp. deflection (mm)",
                   "RMS dyn. tyre load (N)"]
     bump_s = c.bench["bump"].t.size * v.dt
+    ranking = _ranking(si, b3, b4, peaks)
+    sigma = RandomProfile(v.design_class, v.n0, v.nc).sigma
     return f"""## 1. Tables 3 and 4: class B at {v.design_speed:g} m/s and the Eq. 30 bump
 
 Limits: stroke {num(1e3 * v.s_max)} mm, dynamic tyre load below the static load
@@ -269,11 +275,24 @@ on the same road; its tyre deflection {num(rows[(3, 'tire_defl', 'c1')])} m mean
 {num(v.static_load)} N static wheel load, i.e. the wheel would leave the road most of the time. Its
 C1 body acceleration {num(rows[(3, 'body_acc', 'c1')])} m/s² is {k3:.1f} × our C1 and
 {k3p:.1f} × our passive car on the same ISO 8608 road. Neither the road scaling nor the car of
-Table 2 reproduces those magnitudes (our road has the ISO 8608 class {v.design_class} RMS height,
-checked by the bench's road tests), so we report our own physics and keep the paper's rows only for
-reference. The ranking the paper reports (C1 below C2 in body acceleration on class B) is what our
-design model and bench give as well; on the bump, our C1 also has the lower peak acceleration.
+Table 2 reproduces those magnitudes (our class {v.design_class} road has the ISO 8608 RMS height
+σ = {num(1e3 * sigma)} mm), so we report our own physics and keep the paper's rows only for
+reference. {ranking}
 """
+
+
+def _ranking(si: dict, b3: dict, b4: dict, peaks: dict) -> str:
+    """C1 against C2 as the paper ranks them, in our figures."""
+    def word(a: float, b: float) -> str:
+        return "below" if a < b else "above"
+
+    return (f"The paper ranks C1 below C2 in RMS body acceleration on both roads (Tables 3–4) and "
+            f"reports C1's bump acceleration peak above C2's (Fig. 11). Ours: C1 is "
+            f"{word(si['c1']['body_acc'], si['c2']['body_acc'])} C2 on class B in the design "
+            f"model and {word(b3['c1']['rms']['body_acc'], b3['c2']['rms']['body_acc'])} on the "
+            f"bench; on the bump its RMS is "
+            f"{word(b4['c1']['rms']['body_acc'], b4['c2']['rms']['body_acc'])} C2's and its "
+            f"peak {word(peaks['c1']['body_acc'], peaks['c2']['body_acc'])} C2's.")
 
 
 def section_figures(inp: Inputs, c: Computed, base: Path) -> str:
@@ -352,6 +371,10 @@ def section_tradeoff(inp: Inputs, c: Computed, base: Path) -> str:
                      f"{r['body_acc_m_s2'] / at:.3f}" if at else "–"])
     feasible = [p for p in c.family if p.feasible]
     backoff = inp.summary["design"].get("designs", {}).get("c1", {}).get("backoff")
+    active = "; ".join(f"{TITLES[n]} {lin[n]['worst_constraint']} at {lin[n]['worst_ratio']:.2f}"
+                       for n in ("c1", "c2", "lqg") if "worst_constraint" in lin[n])
+    on_ground = 0.5 * (1 + math.erf(m / math.sqrt(2)))
+    decades = inp.settings.family_decades
     return f"""## 3. The trade-off: comfort against road holding and stroke
 
 ![Pareto fronts]({_rel(c.figures['pareto'], base)})
@@ -360,18 +383,19 @@ Black: the least RMS body acceleration any controller on these sensors can reach
 dynamic tyre load (left) or stroke (right) is capped at the abscissa, the other random-road limits
 held ({m:g}·RMS ≤ limit) — the lower bound of Section 4 with one limit swept. Dots: the weight
 search's own family, the central H∞ controller at γ = (1 + {backoff}) γ_opt (C1's back-off) on a
-{len(inp.settings.family_decades)}³ grid of z2 weights 10^{{{', '.join(f'{d:g}' for d in inp.settings.family_decades)}}}
+{len(decades)}³ grid of z2 weights 10^{{{', '.join(f'{d:g}' for d in decades)}}}
 ({len(c.family)} synthesised, {len(feasible)} meet every random-road limit); blue: their Pareto
 front. Dash-dotted red: the {m:g}σ limit.
 
 {table(["", "RMS body acc. (m/s²)", "RMS tyre load (N)", "tyre load / passive",
         "RMS stroke (mm)", "bound at that tyre load (m/s²)", "acc. / bound"], rows)}
 
-Every design sits on the tyre-load limit ({m:g}σ = static load): comfort is bought with road
-holding, and the bound falls steeply as the tyre-load cap is relaxed. A vehicle file that wants
-more road holding asks for a point further left. The default (the {m:g}σ dynamic tyre load below
-the static load, the paper's Eq. 28 constraint on {m:g}·RMS) keeps the wheel on the ground on
-99.7 % of a Gaussian road; a designer who wants, e.g., tyre-load RMS no more than 1.5 × passive
+Tightest constraint of each design: {active}. Where the tyre-load limit is the active one,
+comfort is bought with road holding: the bound falls as the tyre-load cap is relaxed, and a
+vehicle file that wants more road holding asks for a point further left. The default (the
+{m:g}σ dynamic tyre load below the static load, the paper's Eq. 28 constraint judged on
+{m:g}·RMS) keeps the wheel on the ground {100 * on_ground:.2f} % of the time on a Gaussian road;
+a designer who wants, e.g., tyre-load RMS no more than 1.5 × passive
 reads the price off the left panel first (option in the closing note).
 """
 
@@ -386,6 +410,11 @@ def section_bound(inp: Inputs, c: Computed) -> str:
     feasible = [p.rms["body_acc_m_s2"] for p in c.family if p.feasible]
     below = [x for x in feasible if x < c.bound.rms_body_acc * (1 - 1e-9)]
     lam = ", ".join(f"λ_{k} = {num(x, 4)}" for k, x in c.bound.multipliers.items())
+    lqg = inp.summary["design"].get("designs", {}).get("lqg", {})
+    scale = lqg.get("stroke_limit_scale")
+    lqg_note = (f"made with its random-road stroke limit tightened to {scale:.3f} × so that its "
+                "sampled loop keeps the actuator margin" if isinstance(scale, float) and
+                scale < 1 else f"made by {lqg.get('method', 'the design search')}")
     return f"""## 4. A true reference: the lower bound
 
 **{num(c.bound.rms_body_acc, 5)} m/s²** RMS body acceleration on class {v.design_class} at
@@ -411,10 +440,9 @@ lowest is {num(min(feasible) if feasible else None, 5)} m/s². `tests/report/tes
 the same on three vehicles (paper, truck, sports car) at 20 and 30 m/s with H∞ and LQG controllers
 over a grid of weights.
 
-The former README row "LQG / H2 … (the linear bound)" was the LQG design, whose stroke limit
-`codegen.synthesis.design` tightens until its sampled loop has the actuator margin: a design, not
-a bound, and other designs can beat it (as on the heavier vehicle and at 20 m/s). The README now
-shows the bound as its own row and calls LQG a design.
+The README used to call the LQG design "the linear bound". It is a design: the LQG row is the
+controller `codegen.synthesis.design` keeps, {lqg_note}, so a bound it is not, and another design
+can beat it. The README now shows the bound above as its own row and LQG as a design.
 """
 
 
@@ -427,14 +455,12 @@ def section_external(c: Computed) -> str:
     titles = {"robustness": "Robustness of the design over the uncertainty box (linear model)",
               "robust_bench": "Robustness on the bench (firmware over CAN)",
               "faults": "Fault matrix (firmware over CAN)"}
-    for key, (path, doc, command) in c.external.items():
+    for key, (rel, doc, command) in c.external.items():
         parts.append(f"### {titles[key]}")
         if doc is None:
-            parts.append(f"Not present: `{path.name}` under `{path.parent}` is made by "
-                         f"`{command}`.")
+            parts.append(f"Not present: `build/{rel}` is made by `{command}`.")
         else:
-            parts.append(f"From `build/{path.relative_to(path.parents[2]).as_posix()}` "
-                         f"(made by `{command}`):\n\n{json_view(doc)}")
+            parts.append(f"From `build/{rel}` (made by `{command}`):\n\n{json_view(doc)}")
     return "\n\n".join(parts) + "\n"
 
 
@@ -490,16 +516,27 @@ def closing_note(inp: Inputs, c: Computed) -> str:
     v = inp.vehicle
     ext = ", ".join(f"`{k}`: {'present' if doc is not None else 'absent'}"
                     for k, (_, doc, _) in c.external.items())
+    firmware = c.firmware.how + (f"; {c.firmware.problem}" if c.firmware.problem else "")
+    rows = [
+        ["1. Tables 3–4", "`make report` (`python -m report`): linear figures from "
+         f"`build/codegen/summary.json` (`make design-json "
+         f"VEHICLE={provenance.repo_path(v.path)}`); bench runs in process; C1 on the bench: "
+         f"{firmware}; paper rows from "
+         "`report/paper_rows.csv`"],
+        ["2. Figures 5–16", "`make report`: in-process bench runs (`report/sims.py`), frequency "
+         "responses of the sampled loop (`report/frequency.py`)"],
+        ["3. Trade-off", "`make report`: lower-bound fronts and the weight family "
+         "(`report/tradeoff.py`)"],
+        ["4. Lower bound", "`make report` (`report/tradeoff.py`); the check on other vehicles "
+         "and speeds: `pytest tests/report/test_bound.py`"],
+        ["5. Robustness and faults", "`make design-json`, `make robust`, `make faults` write the "
+         f"summaries, `make report` includes them ({ext})"],
+        ["6. README table", "`make report` writes it between the markers in README.md; "
+         "`make report-check` (part of `make test`) fails when it or this file is stale"],
+    ]
     return f"""## Closing note: what produced each section
 
-| section | produced by |
-| --- | --- |
-| 1. Tables 3–4 | `make report` (`python -m report`): linear figures from `build/codegen/summary.json` (`make design-json VEHICLE={v.path.name}`); bench runs in process; C1 on the bench: {c.firmware.how}{'; ' + c.firmware.problem if c.firmware.problem else ''}; paper rows from `report/paper_rows.csv` |
-| 2. Figures 5–16 | `make report`: in-process bench runs (`report/sims.py`), frequency responses of the sampled loop (`report/frequency.py`) |
-| 3. Trade-off | `make report`: lower-bound fronts and the weight family (`report/tradeoff.py`) |
-| 4. Lower bound | `make report` (`report/tradeoff.py`); the check on other vehicles and speeds: `pytest tests/report/test_bound.py` |
-| 5. Robustness and faults | `make design-json`, `make robust`, `make faults` write the summaries, `make report` includes them ({ext}) |
-| 6. README table | `make report` writes it between the markers in README.md; `make report-check` fails when it or this file is stale |
+{table(["section", "produced by"], rows)}
 
 Option for a point on the trade-off: the search holds {v.design['rms_multiple']:g}·RMS of the
 dynamic tyre load below the static load; a bound on the tyre-load RMS relative to passive (e.g.
@@ -516,10 +553,10 @@ def document(inp: Inputs, c: Computed, out: Path, digest: str) -> str:
     return "\n\n".join([
         provenance.banner(digest),
         f"# Results: the paper's evaluation, reproduced and extended\n\n"
-        f"Vehicle file `{v.path.name}` (sha256 {v.sha256[:12]}…), design road class "
-        f"{v.design_class} at {v.design_speed:g} m/s. Every number and figure here is computed "
-        "by `make report`; do not edit this file by hand. Where we differ from the paper and why: "
-        "[design.md §6](design.md).",
+        f"Vehicle file `{provenance.repo_path(v.path)}` (sha256 {v.sha256[:12]}…), design road "
+        f"class {v.design_class} at {v.design_speed:g} m/s. Every number and figure here is "
+        "computed by `make report`; do not edit this file by hand. Where we differ from the "
+        "paper and why: [design.md §6](design.md).",
         section_tables(inp, c).strip(),
         section_figures(inp, c, base).strip(),
         section_tradeoff(inp, c, base).strip(),

@@ -37,10 +37,11 @@ def input_files(vehicle_path: Path, repo: Path = REPO) -> list[Path]:
     """The files whose content the report depends on (sorted, repository-relative)."""
     found = {p for pattern in INPUT_GLOBS for p in repo.glob(pattern) if p.is_file()}
     found.add(Path(vehicle_path).resolve())
-    return sorted(found, key=lambda p: _name(p, repo))
+    return sorted(found, key=lambda p: repo_path(p, repo))
 
 
-def _name(path: Path, repo: Path) -> str:
+def repo_path(path: Path, repo: Path = REPO) -> str:
+    """``path`` relative to the repository (absolute when outside it), for messages and hashes."""
     try:
         return path.resolve().relative_to(repo.resolve()).as_posix()
     except ValueError:
@@ -51,7 +52,7 @@ def inputs_sha256(vehicle_path: Path, repo: Path = REPO) -> str:
     """The banner hash (module docstring)."""
     h = hashlib.sha256()
     for p in input_files(vehicle_path, repo):
-        h.update(_name(p, repo).encode() + b"\0")
+        h.update(repo_path(p, repo).encode() + b"\0")
         h.update(hashlib.sha256(p.read_bytes()).hexdigest().encode() + b"\0")
     return h.hexdigest()
 

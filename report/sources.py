@@ -68,7 +68,8 @@ class FirmwareRuns:
     problem: str | None = None
 
 
-def _matches(doc: dict, reference: dict[str, float], vehicle_sha: str, duration: float) -> str | None:
+def _matches(doc: dict, reference: dict[str, float], vehicle_sha: str,
+             duration: float) -> str | None:
     """None if ``doc`` is a firmware run of the current design, else why not."""
     if doc.get("controller") != "firmware":
         return f"controller {doc.get('controller')!r}, not the firmware"
@@ -95,16 +96,16 @@ def firmware_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_s
         found, why = {}, {}
         for name in HEADLINE:
             path = build / "hil" / name / "metrics.json"
-            try:
-                doc = read_json(path, "firmware run")
-            except SourceError as exc:
-                why[name] = str(exc)
+            shown = f"build/hil/{name}/metrics.json"
+            if not path.exists():
+                why[name] = f"{shown}: not present"
                 continue
-            reason = _matches(doc, reference[name], vehicle_sha, durations[name])
+            reason = _matches(read_json(path, "firmware run"), reference[name], vehicle_sha,
+                              durations[name])
             if reason is None:
-                found[name] = doc
+                found[name] = read_json(path, "firmware run")
             else:
-                why[name] = f"{path}: {reason}"
+                why[name] = f"{shown}: {reason}"
         return found, why
 
     found, why = look()
@@ -123,14 +124,12 @@ def firmware_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_s
     return FirmwareRuns(found, how)
 
 
-def external(build: Path) -> dict[str, tuple[Path, dict | None, str]]:
-    """{key: (path, contents or None, the command that makes it)} for :data:`EXTERNAL`."""
+def external(build: Path) -> dict[str, tuple[str, dict | None, str]]:
+    """{key: (path under build/, contents or None, the command that makes it)} for
+    :data:`EXTERNAL`. A file that is present but unreadable is an error, not an absence."""
     out = {}
     for key, (rel, command) in EXTERNAL.items():
         path = build / rel
-        try:
-            doc = read_json(path, key)
-        except SourceError:
-            doc = None
-        out[key] = (path, doc, command)
+        doc = read_json(path, key) if path.exists() else None
+        out[key] = (rel, doc, command)
     return out

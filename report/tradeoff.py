@@ -37,7 +37,10 @@ from codegen.synthesis.weights import WEIGHT_NAMES, weighted_plant
 
 LIMITED = ("stroke_m", "tire_load_N", "force_N")
 GRID_DECADES = (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0)   # log10 of each z2 weight in the family sweep
-FRONT_SCALES = tuple(np.geomspace(0.35, 1.6, 14))  # swept limit / file limit
+# swept limit / file limit: tyre load from well below passive to past the limit; the stroke limit
+# only binds well below the file's (the designs use about a third of it)
+FRONT_SCALES = tuple(float(x) for x in np.geomspace(0.35, 1.6, 14))
+STROKE_FRONT_SCALES = tuple(float(x) for x in np.geomspace(0.12, 1.0, 14))
 
 
 @dataclass(frozen=True)

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("codegen", "hil", "bench")
+PACKAGES = ("codegen", "hil", "bench", "report")
 # The order data flows in; a module may import from its own stage or any earlier one.
 STAGES = ["codegen.files", "codegen.inputs", "codegen.model", "codegen.analysis",
           "codegen.synthesis", "codegen.implement", "codegen.verify", "codegen.pipeline",
           "codegen.output", "codegen.cli", "codegen.__main__",
-          "hil.vm", "hil.sim", "hil.can", "hil.cli", "hil.__main__", "bench"]
+          "hil.vm", "hil.sim", "hil.can", "hil.cli", "hil.__main__", "bench", "report"]
 
 
 def module_name(path: Path) -> str:
