@@ -29,7 +29,7 @@ from hil.sim.controllers import Design
 from hil.sim.metrics import body_acc_psd
 from hil.sim.road import RandomProfile
 from report import figures, frequency, paper, provenance, sims, sources, tradeoff
-from report.tables import json_view, num, pct, table
+from report.tables import json_view, num, pct, robustness_view, table
 
 NAMES = ("passive", "c1", "c2", "lqg")
 TITLES = {"passive": "passive", "c1": "C1, H∞ (this tool)", "c2": "C2, frequency-weighted H∞",
@@ -428,7 +428,9 @@ controller is optimal among all causal output feedbacks for that quadratic cost,
 an exact Lyapunov covariance. The bound is √g at the multipliers the dual solver of
 `codegen.synthesis.lqg` finds ({lam}), re-evaluated with the limits exactly as stated. The designs
 must also pass the bump, the sampled loop and the uncertainty box: more constraints, so the bound
-holds for them a fortiori. It is a statement about the linear design model (the covariance figures
+holds for them a fortiori. An actuator lag or transport delay between command and force only
+narrows the choice (they can be moved into the controller), so a design judged with them cannot go
+below it either. It is a statement about the linear design model (the covariance figures
 of Table 3a), at this road and speed; bench figures are measurements on the nonlinear, sampled,
 quantised loop, near it but not bounded by it.
 
@@ -460,7 +462,8 @@ def section_external(c: Computed) -> str:
         if doc is None:
             parts.append(f"Not present: `build/{rel}` is made by `{command}`.")
         else:
-            parts.append(f"From `build/{rel}` (made by `{command}`):\n\n{json_view(doc)}")
+            view = robustness_view(doc) if key == "robustness" else json_view(doc)
+            parts.append(f"From `build/{rel}` (made by `{command}`):\n\n{view}")
     return "\n\n".join(parts) + "\n"
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 MAX_ROWS = 40
-MAX_COLUMNS = 9
+MAX_COLUMNS = 10
 
 
 def num(x: float | None, digits: int = 3) -> str:
@@ -35,15 +35,39 @@ def _scalar(v) -> bool:
 
 
 def _cell(v) -> str:
-    if isinstance(v, bool) or v is None or isinstance(v, str):
+    if isinstance(v, bool | int | str) or v is None:
         return str(v)
     return num(float(v), 4)
 
 
+def _flat(row: dict) -> dict:
+    """Scalar fields of ``row``, with nested objects' scalars one level down as ``key.sub``."""
+    out = {}
+    for k, v in row.items():
+        if _scalar(v):
+            out[k] = v
+        elif isinstance(v, dict):
+            out |= {f"{k}.{s}": x for s, x in v.items() if _scalar(x)}
+    return out
+
+
+def rows_table(rows: list[tuple[str, dict]], first: str = "") -> str:
+    """Objects as table rows: their scalar fields (nested one level, ``key.sub``) as columns,
+    the first :data:`MAX_COLUMNS` columns and :data:`MAX_ROWS` rows."""
+    flat = [(k, _flat(v)) for k, v in rows]
+    columns: list[str] = []
+    for _, v in flat:
+        columns += [c for c in v if c not in columns]
+    columns = columns[:MAX_COLUMNS]
+    body = [[str(k)] + [_cell(v[c]) if c in v else "" for c in columns] for k, v in flat[:MAX_ROWS]]
+    more = f"\n\n({len(rows) - MAX_ROWS} more rows in the file)" if len(rows) > MAX_ROWS else ""
+    return table([first] + columns, body) + more
+
+
 def json_view(doc: dict) -> str:
     """A readable view of a results summary whose layout this module does not know: its scalar
-    fields as a list, and each list of objects (or object of objects) as a table of their scalar
-    fields (first :data:`MAX_COLUMNS` columns, first :data:`MAX_ROWS` rows)."""
+    fields as a list, and each list of objects (or object of objects) as a table
+    (:func:`rows_table`)."""
     parts, scalars = [], []
     for key, value in doc.items():
         if _scalar(value):
@@ -51,19 +75,41 @@ def json_view(doc: dict) -> str:
             continue
         items = (list(value.items()) if isinstance(value, dict)
                  else list(enumerate(value)) if isinstance(value, list) else [])
-        rows = [(k, v) for k, v in items if isinstance(v, dict)]
-        if not rows:
-            if isinstance(value, dict):
-                flat = [f"`{k}` {_cell(v)}" for k, v in value.items() if _scalar(v)]
-                if flat:
-                    scalars.append(f"- `{key}`: " + ", ".join(flat))
-            continue
-        columns: list[str] = []
-        for _, v in rows:
-            columns += [c for c, x in v.items() if _scalar(x) and c not in columns]
-        columns = columns[:MAX_COLUMNS]
-        body = [[str(k)] + [_cell(v.get(c)) if c in v else "" for c in columns]
-                for k, v in rows[:MAX_ROWS]]
-        more = f"\n\n({len(rows) - MAX_ROWS} more rows in the file)" if len(rows) > MAX_ROWS else ""
-        parts.append(f"`{key}`:\n\n" + table([""] + columns, body) + more)
+        rows = [(str(k), v) for k, v in items if isinstance(v, dict)]
+        if rows:
+            parts.append(f"`{key}`:\n\n" + rows_table(rows))
+        elif isinstance(value, dict):
+            flat = [f"`{k}` {_cell(v)}" for k, v in value.items() if _scalar(v)]
+            if flat:
+                scalars.append(f"- `{key}`: " + ", ".join(flat))
+        elif isinstance(value, list) and value and all(_scalar(v) for v in value):
+            scalars.append(f"- `{key}`: " + ", ".join(_cell(v) for v in value))
     return "\n\n".join((["\n".join(scalars)] if scalars else []) + parts)
+
+
+def robustness_view(doc: dict) -> str:
+    """build/codegen/robustness.json: per design whether it meets every requirement on every car
+    of the box and its worst car for each figure, then the firmware design (C1) car by car.
+    A layout this does not know falls back to :func:`json_view`."""
+    try:
+        designs = doc["designs"]
+        figures = list(next(iter(designs.values()))["worst"])
+        rows = []
+        for name, d in designs.items():
+            cells = [name, "yes" if d["meets_every_requirement"] else "no"]
+            for f in figures:
+                w = d["worst"].get(f)
+                cells.append("–" if not w else f"{_cell(w['value'])} ({w['car']})")
+            cells.append(str(d.get("first_failure") or ""))
+            rows.append(cells)
+        out = table(["design", "meets all"] + [f"worst {f}" for f in figures]
+                    + ["first failure"], rows)
+        cars = designs.get("c1", {}).get("cars", [])
+        if cars:
+            out += "\n\nC1, car by car:\n\n" + rows_table(
+                [(str(c.get("car", i)), {k: v for k, v in c.items() if k != "car"})
+                 for i, c in enumerate(cars)], "car")
+        extra = {k: v for k, v in doc.items() if k != "designs"}
+        return json_view(extra) + "\n\n" + out
+    except (KeyError, TypeError, AttributeError, StopIteration):
+        return json_view(doc)
