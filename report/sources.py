@@ -108,20 +108,23 @@ def firmware_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_s
                 why[name] = f"{shown}: {reason}"
         return found, why
 
+    # the same words whether the runs were reused or re-made: the document must not depend on it
+    current = ("the firmware over CAN, build/hil/{class-b-30,bump}/metrics.json (`python -m hil "
+               "demo --controllers firmware`), checked bit-identical in RMS to the fixed-point "
+               "model")
     found, why = look()
     if not why:
-        return FirmwareRuns(found, "reused build/hil/{class-b-30,bump}/metrics.json: current "
-                                   "(bit-identical RMS to the fixed-point model)")
+        return FirmwareRuns(found, current)
     if rerun is None:
         return FirmwareRuns(found, "not run (--bus none)", "; ".join(why.values()))
     print("report: firmware runs over CAN: " + "; ".join(why.values()) + f"\n  running: "
           f"{' '.join(rerun)}", file=sys.stderr, flush=True)
     proc = subprocess.run(rerun, check=False)
     found, why = look()
-    how = f"made by `{' '.join(Path(a).name if i == 0 else a for i, a in enumerate(rerun))}`"
     if why:
-        return FirmwareRuns(found, how, f"exit {proc.returncode}; " + "; ".join(why.values()))
-    return FirmwareRuns(found, how)
+        return FirmwareRuns(found, "`python -m hil demo --controllers firmware` failed",
+                            f"exit {proc.returncode}; " + "; ".join(why.values()))
+    return FirmwareRuns(found, current)
 
 
 def external(build: Path) -> dict[str, tuple[str, dict | None, str]]:
