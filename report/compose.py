@@ -487,7 +487,8 @@ def readme_table(inp: Inputs, c: Computed) -> str:
     for n in NAMES:
         d = lin[n]["rms"]["body_acc_m_s2"]
         cb, bb = b3[n]["rms"]["body_acc"], b4[n]["rms"]["body_acc"]
-        where = " (firmware over CAN)" if n == "c1" and c.firmware.metrics else \
+        where = " (firmware over CAN)" if n == "c1" and len(c.firmware.metrics) == len(
+            sources.HEADLINE) else \
             " (fixed point in process)" if n == "c1" else ""
         rows.append([TITLES[n] + where,
                      num(d) + (f" ({pct(d, base['design'])})" if n != "passive" else ""),
