@@ -28,6 +28,7 @@ from codegen.model.variants import Variant
 from hil.sim.controllers import Design
 from hil.sim.metrics import body_acc_psd
 from hil.sim.road import RandomProfile
+from hil.sim.scenarios import ACCEL_A, ACCEL_V0
 from report import figures, frequency, paper, provenance, sims, sources, tradeoff
 from report.tables import json_view, num, pct, robustness_view, table
 
@@ -307,7 +308,7 @@ def section_figures(inp: Inputs, c: Computed, base: Path) -> str:
                 peak[n] = float(np.max(p[(fr >= 0.25) & (fr <= 30.0)]))
             rows.append([road, model] + [num(run.summary(n)[0]["body_acc"])
                                          for n in ("passive", "c1", "c2")]
-                        + [f"{100 * (peak['c1'] / peak['c2'] - 1):+.0f} %"])
+                        + [pct(peak["c1"], peak["c2"])])
     psd_table = table(["road", "car", "RMS acc. passive (m/s²)", "RMS acc. C1", "RMS acc. C2",
                        "PSD peak C1 vs C2"], rows)
     return f"""## 2. Figures 5–16: excitations, time responses, PSDs, frequency responses
@@ -330,7 +331,8 @@ them).
 
 ![bump time responses]({f['bump']})
 
-**Figs. 14–15: body-acceleration PSD while accelerating at 3 m/s²** from 10 m/s, on class C
+**Figs. 14–15: body-acceleration PSD while accelerating at {ACCEL_A:g} m/s²** from
+{ACCEL_V0:g} m/s, on class C
 (Fig. 14) and class B (Fig. 15), for the paper's two robustness models (Sec. 4.3; the controllers
 are the nominal design, the car is changed). The paper's claim to compare: C1's PSD peak 45 %
 below C2's.

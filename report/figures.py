@@ -141,6 +141,9 @@ def pareto(path: Path, panels: list[dict], labels: dict[str, str]) -> Path:
             ax.plot([x], [y], marker="o", ms=7, color=color, ls="none", label=labels[name],
                     markeredgecolor="black")
         ax.set_xlabel(p["xlabel"])
+        # up to 1.6 x the 3σ limit: the family's far corners (weights that ignore a limit) would
+        # squeeze the region the designs live in
+        ax.set_xlim(0, 1.6 * p["limit"])
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=7)
     ax0 = np.atleast_1d(axes)[0]

@@ -20,7 +20,10 @@ def num(x: float | None, digits: int = 3) -> str:
 
 def pct(x: float, base: float) -> str:
     """Change of ``x`` against ``base`` in per cent, signed."""
-    return f"{100 * (x / base - 1):+.0f} %" if base else "–"
+    if not base:
+        return "–"
+    change = round(100 * (x / base - 1))
+    return f"{change:+d} %" if change else "±0 %"
 
 
 def table(header: list[str], rows: list[list[str]]) -> str:
