@@ -52,11 +52,12 @@ class Settings:
     family_decades: tuple[float, ...] = tradeoff.GRID_DECADES
     front_scales: tuple[float, ...] = tradeoff.FRONT_SCALES
     stroke_front_scales: tuple[float, ...] = tradeoff.STROKE_FRONT_SCALES
+    passive_multiples: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
     freq_points: int = 500
 
 
 QUICK = Settings(class_b_s=2.0, accel_s=2.0, family_decades=(-1.0, 0.0), front_scales=(0.8, 1.2),
-                 stroke_front_scales=(0.3, 0.6), freq_points=50)
+                 stroke_front_scales=(0.3, 0.6), passive_multiples=(1.5,), freq_points=50)
 
 
 @dataclass
@@ -113,6 +114,7 @@ class Computed:
     fronts: dict[str, list[tradeoff.FrontPoint]]
     psd: dict[str, dict[str, sims.Run]]
     external: dict
+    vs_passive: list[tuple[float, float, float | None]]
 
 
 def compute(inp: Inputs, fig_dir: Path) -> Computed:
@@ -162,6 +164,17 @@ def compute(inp: Inputs, fig_dir: Path) -> Computed:
     fronts = {q: tradeoff.bound_front(plant, v, multiple, q, scales)
               for q, scales in (("tire_load_N", s.front_scales),
                                 ("stroke_m", s.stroke_front_scales))}
+    # the price of road holding asked relative to passive: (multiple, cap in N, least RMS acc.)
+    passive_load = linear["passive"]["rms"]["tire_load_N"]
+    vs_passive = []
+    for k in s.passive_multiples:
+        cap = k * passive_load
+        scale = min(cap * multiple / v.static_load, 1.0)
+        try:
+            least = tradeoff.dual_bound(plant, multiple, (1.0, scale, 1.0)).rms_body_acc
+        except tradeoff.SynthesisError:
+            least = None
+        vs_passive.append((k, min(cap, v.static_load / multiple), least))
     panels = []
     for q, xlabel, limit in (("tire_load_N", "RMS dynamic tyre load (N)", v.static_load),
                              ("stroke_m", "RMS suspension stroke (mm)", v.s_max)):
@@ -175,7 +188,7 @@ def compute(inp: Inputs, fig_dir: Path) -> Computed:
                         for n in NAMES}})
     figs["pareto"] = figures.pareto(fig_dir / "tradeoff-pareto.png", panels, labels)
     return Computed(linear, bench, firmware, values, figs, bound, family, fronts, psd,
-                    sources.external(inp.build))
+                    sources.external(inp.build), vs_passive)
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -377,6 +390,9 @@ def section_tradeoff(inp: Inputs, c: Computed, base: Path) -> str:
                        for n in ("c1", "c2", "lqg") if "worst_constraint" in lin[n])
     on_ground = 0.5 * (1 + math.erf(m / math.sqrt(2)))
     decades = inp.settings.family_decades
+    acc_passive = lin["passive"]["rms"]["body_acc_m_s2"]
+    vs_rows = [[f"{k:g}", num(cap), num(least), pct(least, acc_passive) if least else "–"]
+               for k, cap, least in c.vs_passive]
     return f"""## 3. The trade-off: comfort against road holding and stroke
 
 ![Pareto fronts]({_rel(c.figures['pareto'], base)})
@@ -397,8 +413,12 @@ comfort is bought with road holding: the bound falls as the tyre-load cap is rel
 vehicle file that wants more road holding asks for a point further left. The default (the
 {m:g}σ dynamic tyre load below the static load, the paper's Eq. 28 constraint judged on
 {m:g}·RMS) keeps the wheel on the ground {100 * on_ground:.2f} % of the time on a Gaussian road;
-a designer who wants, e.g., tyre-load RMS no more than 1.5 × passive
-reads the price off the left panel first (option in the closing note).
+a designer who wants the tyre-load RMS no more than a multiple of passive pays at least this
+much comfort (the bound with that cap; the file's own limit still holds, so past it nothing
+changes):
+
+{table(["tyre-load RMS ≤ (× passive)", "cap (N)", "least RMS body acc. (m/s²)",
+        "vs passive"], vs_rows)}
 """
 
 
@@ -544,10 +564,11 @@ def closing_note(inp: Inputs, c: Computed) -> str:
 
 {table(["section", "produced by"], rows)}
 
-Option for a point on the trade-off: the search holds {v.design['rms_multiple']:g}·RMS of the
-dynamic tyre load below the static load; a bound on the tyre-load RMS relative to passive (e.g.
-"no more than 1.5 × passive") is the same constraint with the limit scaled, and the left panel of
-Section 3 shows its price before a design is run.
+A point on the trade-off from the vehicle file: the search holds
+{v.design['rms_multiple']:g}·RMS of the dynamic tyre load below the static load (the default, for
+the reason in Section 3). A cap on the tyre-load RMS relative to passive is the same constraint with
+the limit scaled; Section 3 prices it with the bound before a design is run. The design search does
+not take such a cap from the vehicle file yet.
 """
 
 
