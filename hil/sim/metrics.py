@@ -1,9 +1,14 @@
-"""Run metrics: RMS, peaks, the paper's constraints and the body-acceleration PSD.
+"""Run metrics: RMS, peaks, the paper's constraints, contact events, ride height and the PSD.
 
 For a sampled signal x_1..x_N: RMS = √(Σ x_i² / N) (the paper's definition), peak = max |x_i|.
 Constraints (Eqs. 26-28), judged on 3·RMS for random roads and on the peak for bumps::
 
     |zs − zu| ≤ S_max,    |kt (zu − zr)| < (ms + mu) g,    |fa| ≤ F_max.
+
+Events, counted on the samples (T): lift-off time = T · #{k : Ft_k ≤ 0} (the tyre contact force;
+the linear plant's Ft may go negative, which says the real tyre would have left the ground), and
+bump-stop hits = the number of entries of |x1| into (S_max, ∞) (the nonlinear plant's stops
+engage there; on the linear plant they count where a stop would have been hit).
 """
 
 from __future__ import annotations
@@ -59,6 +64,55 @@ def constraints(rms_values: dict, peak_values: dict, vehicle: Vehicle, judge: st
         "force_ok": bool(level["force"] <= vehicle.f_max * (1 + _LIMIT_SLACK)),
         "judged_on": judge,
     }
+
+
+def events(trace: dict[str, np.ndarray], dt: float, s_max: float) -> dict:
+    """Tyre lift-off and bump-stop contact of a run (module docstring).
+
+    ``trace`` needs ``tire_force``, ``susp_defl`` and ``stop_force``. Returns liftoff_s,
+    liftoff_events (entries into Ft ≤ 0), min_tire_force_N, bump_stop_hits, bump_stop_s and
+    peak_stop_force_N.
+    """
+    tyre = _checked(trace["tire_force"])
+    beyond = np.abs(_checked(trace["susp_defl"])) > s_max
+    off = tyre <= 0.0
+    return {
+        "liftoff_s": float(np.count_nonzero(off) * dt),
+        "liftoff_events": _entries(off),
+        "min_tire_force_N": float(tyre.min()),
+        "bump_stop_hits": _entries(beyond),
+        "bump_stop_s": float(np.count_nonzero(beyond) * dt),
+        "peak_stop_force_N": peak(trace["stop_force"]),
+    }
+
+
+def _entries(flag: np.ndarray) -> int:
+    """Number of runs of True in ``flag`` (a run at the start counts)."""
+    flag = np.asarray(flag, dtype=bool)
+    return int(np.count_nonzero(flag[1:] & ~flag[:-1]) + bool(flag[:1].any()))
+
+
+def ride_height(t: np.ndarray, susp_defl: np.ndarray, load, vehicle: Vehicle) -> dict:
+    """Static sag under a body load: mean deflection loaded minus mean before, against passive.
+
+    ``load`` is a :class:`hil.sim.plant.BodyLoad`; its :meth:`windows` give the two averaging
+    windows. The passive car's sag is ``F / ks`` for the static body force F (``−Δm g``, or the
+    profile's plateau); ``sag_ratio_to_passive`` = our change / that.
+    """
+    x = _checked(susp_defl)
+    duration = float(t[-1] + (t[1] - t[0])) if t.size > 1 else float(t[0])
+    (b0, b1), (l0, l1) = load.windows(duration)
+    before = x[(t >= b0) & (t < b1)]
+    loaded = x[(t >= l0) & (t < l1)]
+    if before.size == 0 or loaded.size == 0:
+        raise ValueError(f"ride height: the run ({duration:g} s) must cover the windows "
+                         f"[{b0:g}, {b1:g}) and [{l0:g}, {l1:g}) s; lengthen --duration")
+    change = float(loaded.mean() - before.mean())
+    passive = load.static_force(vehicle.g) / vehicle.ks
+    return {"before_m": float(before.mean()), "loaded_m": float(loaded.mean()),
+            "change_m": change, "passive_change_m": passive,
+            "sag_ratio_to_passive": change / passive if passive else None,
+            "windows_s": [[b0, b1], [l0, l1]]}
 
 
 def body_acc_psd(acc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

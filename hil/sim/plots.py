@@ -30,20 +30,23 @@ def _save(fig, path: Path) -> Path:
 
 
 def write_plots(out_dir: Path, t, zr, run, reference, vehicle: Vehicle, title: str,
-                label: str) -> list[Path]:
+                label: str, limits: dict | None = None) -> list[Path]:
     """Write ``time.png`` (road, body acc., deflections, tyre load, force) and ``psd.png``.
 
     ``run`` and ``reference`` are :class:`hil.sim.run.Trace` (``reference`` may be None); ``label``
     names the run in the legends. Limits are
-    drawn as dashed lines: ±S_max, ±(ms + mu) g, ±F_max.
+    drawn as dashed lines: ±S_max, ±(ms + mu) g, ±F_max, the car's own (``limits``, as in
+    metrics.json, when the bench car is not ``vehicle``).
     """
     out_dir = Path(out_dir)
+    limits = limits or {"susp_defl": vehicle.s_max, "tire_load": vehicle.static_load,
+                        "force": vehicle.f_max}
     rows = [
         ("road height (mm)", None, 1e3, None),
         ("body acc. (m/s²)", "body_acc", 1.0, None),
-        ("susp. defl. (mm)", "susp_defl", 1e3, vehicle.s_max),
-        ("tyre load (kN)", "tire_load", 1e-3, vehicle.static_load),
-        ("force (kN)", "force", 1e-3, vehicle.f_max),
+        ("susp. defl. (mm)", "susp_defl", 1e3, limits["susp_defl"]),
+        ("tyre load (kN)", "tire_load", 1e-3, limits["tire_load"]),
+        ("force (kN)", "force", 1e-3, limits["force"]),
     ]
     fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(9, 10))
     for ax, (ylabel, key, gain, limit) in zip(axes, rows, strict=True):

@@ -6,10 +6,13 @@ Timing (docs/architecture.md), for k = 0 .. N−1 and T the sample period::
     u_k   = link.step(y_k)                      held on [t_k, t_{k+1})
     x(t_{k+1}) = plant step with u_k and the road samples of the period
 
-Recorded at t_k with u_k acting: body_acc = acc_row·x + u_k/ms, susp_defl = x1, tire_defl = x3,
-tire_load = kt x3, force = u_k. The float reference design runs in its own closed loop on the same
-road samples and the same sensor-noise samples, so its difference from the run under test is that
-controller's arithmetic and transport alone.
+Recorded at t_k with u_k accepted (``hil.sim.plant.OUTPUTS``): body_acc = z̈s with the force then
+acting, susp_defl = x1, tire_defl = x3, tire_load = static load − tyre contact force (kt x3 for the
+linear plant), force = u_k (the command), applied_force, tire_force (contact), stop_force. With the
+ideal actuator of the design model the applied force is u_k and z̈s = acc_row·x + u_k/ms. The plant
+(``hil.sim.plant.PlantSpec``) may differ from the design's car. The float reference design runs in
+its own closed loop on the same plant, road samples and sensor-noise samples, so its difference
+from the run under test is that controller's arithmetic and transport alone.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 from codegen.inputs.vehicle import Vehicle
 from hil.sim import metrics
 from hil.sim.controllers import ControllerLink
-from hil.sim.plant import QuarterCar
+from hil.sim.plant import PlantSpec
 from hil.sim.scenarios import Scenario
 from hil.sim.sensors import SensorSet
 
@@ -51,6 +54,9 @@ class Trace:
     force: np.ndarray
     defl_reading: np.ndarray
     acc_reading: np.ndarray
+    applied_force: np.ndarray
+    tire_force: np.ndarray
+    stop_force: np.ndarray
 
     def signals(self) -> dict[str, np.ndarray]:
         return {k: getattr(self, k) for k in metrics.SIGNALS}
@@ -59,25 +65,23 @@ class Trace:
 class _Loop:
     """A plant, its sensors' readings and one controller link."""
 
-    def __init__(self, vehicle: Vehicle, link: ControllerLink, sensors: SensorSet, n: int,
-                 substeps: int) -> None:
-        self.plant = QuarterCar(vehicle, substeps)
+    def __init__(self, plant: PlantSpec, link: ControllerLink, sensors: SensorSet, n: int,
+                 substeps: int, scenario: Scenario) -> None:
+        self.plant = plant.build(substeps, scenario.load)
         self.link = link
         self.sensors = sensors
-        self.kt = vehicle.kt
-        self.u_prev = 0.0
         self.rec = np.zeros((len(fields(Trace)), n))
 
     def step(self, k: int, noise: np.ndarray, road: np.ndarray) -> None:
         x = self.plant.x
         _, defl = self.sensors.deflection.read(float(x[0]), float(noise[0]))
-        _, acc = self.sensors.acceleration.read(self.plant.body_acc(self.u_prev), float(noise[1]))
+        _, acc = self.sensors.acceleration.read(self.plant.sensed_acc(), float(noise[1]))
         u = float(self.link.step(defl, acc))
         if not math.isfinite(u):
             raise ArithmeticError(f"controller {self.link.name}: non-finite force at step {k}")
-        self.rec[:, k] = (self.plant.body_acc(u), x[0], x[2], self.kt * x[2], u, defl, acc)
+        out = self.plant.outputs(u)
+        self.rec[:, k] = (*out[:4], u, defl, acc, *out[4:])
         self.plant.advance(u, road)
-        self.u_prev = u
 
     def trace(self) -> Trace:
         return Trace(*self.rec)
@@ -95,8 +99,11 @@ def sample_count(duration: float, dt: float) -> int:
 
 def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], *,
              duration: float, seed: int, sensors: SensorSet, substeps: int = 1,
-             progress: Progress | None = None) -> tuple[np.ndarray, np.ndarray, list[Trace]]:
+             progress: Progress | None = None, plant: PlantSpec | None = None
+             ) -> tuple[np.ndarray, np.ndarray, list[Trace]]:
     """Run every link in its own closed loop on one road and one noise sequence.
+
+    ``plant`` is the car on the bench (default: the design's ``vehicle``, linear, ideal actuator).
 
     Returns
     -------
@@ -112,7 +119,8 @@ def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], 
     fine_t = np.arange(n * substeps + 1) * (dt / substeps)
     road = scenario.road.sample(fine_t, seed)
     noise = sensors.noise(n, seed)
-    loops = [_Loop(vehicle, link, sensors, n, substeps) for link in links]
+    plant = plant or PlantSpec(vehicle)
+    loops = [_Loop(plant, link, sensors, n, substeps, scenario) for link in links]
     report_every = max(1, n // 100)
     for k in range(n):
         period_road = road[k * substeps:(k + 1) * substeps + 1]
@@ -146,7 +154,7 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
                  out_dir: str | Path, duration: float | None = None, seed: int = 0,
                  reference: ControllerLink | None = None, sensors: SensorSet | None = None,
                  substeps: int = 1, plots: bool = True,
-                 progress: Progress | None = None) -> dict:
+                 progress: Progress | None = None, plant: PlantSpec | None = None) -> dict:
     """Run ``scenario`` with ``link`` beside the float ``reference``; write and return the metrics.
 
     Parameters
@@ -170,6 +178,9 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         relative error is 0 by construction) or when no design is available (reference omitted).
     sensors : SensorSet, optional
         Default: from the vehicle file, no bias.
+    plant : PlantSpec, optional
+        The car on the bench (default: ``vehicle``'s, linear, ideal actuator); the limits judged
+        are that car's.
 
     Returns
     -------
@@ -183,9 +194,11 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     for name in OUTPUT_FILES:
         (out_dir / name).unlink(missing_ok=True)
     sensors = sensors or SensorSet.from_vehicle(vehicle)
+    plant = plant or PlantSpec(vehicle)
+    car = plant.vehicle
     links = [link] if reference is None else [link, reference]
     t, zr, traces = simulate(scenario, vehicle, links, duration=duration, seed=seed,
-                             sensors=sensors, substeps=substeps, progress=progress)
+                             sensors=sensors, substeps=substeps, progress=progress, plant=plant)
     main = traces[0]
     rms_values, peak_values = metrics.summary(main.signals())
     frames = dict(link.frames())
@@ -198,7 +211,8 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         "dt_s": vehicle.dt,
         "rms": rms_values,
         "peak": peak_values,
-        "constraints": metrics.constraints(rms_values, peak_values, vehicle, scenario.judge),
+        "constraints": metrics.constraints(rms_values, peak_values, car, scenario.judge),
+        "events": metrics.events(vars(main), vehicle.dt, car.s_max),
         "frames": frames,
         "reference": None,
         "timing": link.timing(),
@@ -209,9 +223,12 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         "vehicle": {"file": str(vehicle.path), "sha256": vehicle.sha256},
         "road": scenario.road.describe(),
         "sensors": sensors.describe(),
-        "limits": {"susp_defl": vehicle.s_max, "tire_load": vehicle.static_load,
-                   "force": vehicle.f_max},
+        "limits": {"susp_defl": car.s_max, "tire_load": car.static_load, "force": car.f_max},
+        "plant": plant.describe(),
     }
+    if scenario.load is not None:
+        result["load"] = scenario.load.describe()
+        result["ride_height"] = metrics.ride_height(t, main.susp_defl, scenario.load, car)
     ref_trace = main if link.name == "float" and reference is None else None
     if reference is not None:
         ref_trace = traces[1]
@@ -250,7 +267,7 @@ def add_plots(out_dir: str | Path, vehicle: Vehicle) -> dict:
     run = Trace(*(arrays[k] for k in names))
     ref = Trace(*(arrays[f"ref_{k}"] for k in names)) if f"ref_{names[0]}" in arrays else None
     paths = write_plots(out_dir, arrays["t"], arrays["zr"], run, ref, vehicle, result["title"],
-                        result["controller"])
+                        result["controller"], result.get("limits"))
     result["plots"] = [str(p) for p in paths]
     _write_metrics(out_dir, result)
     return result

@@ -7,11 +7,16 @@
 | bump                  | Eq. 30: A_m = 50 mm, L = 8 m at 30 m/s                            |
 | speed-bump-1/2/3      | Table 1 circular arcs (30 km/h 0.1/0.4 m, 30 km/h 0.1/0.3 m,      |
 |                       | 40 km/h 0.15/0.4 m) on a class B road, as the paper drives them   |
+| payload-step          | class B at 30 m/s; +100 kg on the body at t = 2 s (mass and weight)|
+| body-force            | class B at 30 m/s; braking load transfer −0.3 g ms on the body:   |
+|                       | a trapezoid from t = 2 s, 0.5 s ramps, 3 s held                    |
 | csv                   | a ``distance_m,height_m`` file (``--road-csv``) at ``--speed``    |
 
 The cosine bump starts at t = 0 as Eq. 30 writes it (3 s: the crossing and the settling, as the
 design's bump check); the arcs start 2 m down the road. Random roads are judged on 3·RMS, bumps on
-peaks.
+peaks; the load scenarios on 3·RMS too (the load moves the static equilibrium, and the deflection
+and tyre load are measured from the unloaded one, so a sag counts against the stroke) and report
+the ride-height change (``hil.sim.metrics.ride_height``).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from codegen.inputs.vehicle import Vehicle
+from hil.sim.plant import BodyLoad
 from hil.sim.road import (
     ArcBump,
     CosineBump,
@@ -41,24 +47,29 @@ SPEED_BUMPS = {          # Table 1: speed, amplitude A, length L
     2: (30 * KMH, 0.10, 0.3),
     3: (40 * KMH, 0.15, 0.4),
 }
+PAYLOAD_KG = 100.0       # payload-step: added at LOAD_AT_S
+LOAD_AT_S = 2.0          # when the load scenarios put their load on
+BODY_FORCE_G = 0.3       # body-force: load transfer of 0.3 g × ms (firm braking)
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named road with its default duration (s) and constraint judgement (``3rms``/``peak``)."""
+    """A named road with its default duration (s), constraint judgement (``3rms``/``peak``) and
+    the body load, if any (``hil.sim.plant.BodyLoad``)."""
 
     name: str
     road: Road
     duration: float
     judge: str
     title: str
+    load: BodyLoad | None = None
 
 
 def names() -> list[str]:
     """Every scenario name :func:`build` accepts (``csv`` also needs a file and a speed)."""
     out = [f"class-{c.lower()}-30" for c in RANDOM_CLASSES]
     out += [f"class-{c.lower()}-accel" for c in RANDOM_CLASSES]
-    out += ["bump", *(f"speed-bump-{i}" for i in SPEED_BUMPS), "csv"]
+    out += ["bump", *(f"speed-bump-{i}" for i in SPEED_BUMPS), "payload-step", "body-force", "csv"]
     return out
 
 
@@ -92,6 +103,17 @@ def build(name: str, vehicle: Vehicle, *, road_csv: str | Path | None = None,
             return Scenario(name, Road(profile, Motion(v)), 3.0, "peak",
                             f"speed bump {['I', 'II', 'III'][i - 1]}: arc A {amp:g} m, "
                             f"L {length:g} m, {v / KMH:g} km/h on class B")
+    if name == "payload-step":
+        return Scenario(name, Road(random("B"), Motion(30.0)), 10.0, "3rms",
+                        f"+{PAYLOAD_KG:g} kg payload at t = {LOAD_AT_S:g} s, class B, 30 m/s",
+                        BodyLoad(payload_kg=PAYLOAD_KG, payload_at_s=LOAD_AT_S, settle_s=2.0))
+    if name == "body-force":
+        force = -BODY_FORCE_G * vehicle.g * vehicle.ms
+        return Scenario(name, Road(random("B"), Motion(30.0)), 8.0, "3rms",
+                        f"braking load transfer {force:.0f} N ({BODY_FORCE_G:g} g ms) from "
+                        f"t = {LOAD_AT_S:g} s, class B, 30 m/s",
+                        BodyLoad(force_N=force, force_at_s=LOAD_AT_S, ramp_s=0.5, hold_s=3.0,
+                                 settle_s=1.5))
     if name == "csv":
         if road_csv is None:
             raise RoadError("--road-csv: required with --scenario csv")
