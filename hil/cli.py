@@ -1,28 +1,42 @@
-"""``python -m hil``: bench runs (``run``), the demo comparison (``demo``), scenario ``list``.
+"""``python -m hil``: bench runs (``run``), the demo comparison (``demo``), the uncertainty box
+(``robust``), scenario ``list``.
 
 Exit codes: 0 done, 1 a run failed (bus, firmware, a diverging loop), 2 bad options or input files
-(the message names the option, field or file line), 3 the demo's runs completed but the firmware
-missed the 1 % agreement with the float design.
+(the message names the option, field or file line), 3 the demo's or robust's runs completed but the
+firmware missed the 1 % agreement with the float design (robust ``--strict``: or C1 is not robust).
 
 Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
-``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other.
+``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other; a
+run on a car other than the design's (plant options) under ``build/hil/<scenario>/plant-<tag>/``;
+``robust`` in ``build/hil/robust/``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import shutil
 import sys
 from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 
-from codegen.inputs.vehicle import DEFAULT_VEHICLE, VehicleFileError, load_vehicle
+from codegen.files import write_json
+from codegen.inputs.vehicle import DEFAULT_VEHICLE, Actuator, VehicleFileError, load_vehicle
 from hil import vm
 from hil.can import interface
 from hil.can import link as can_link
-from hil.sim import scenarios
-from hil.sim.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
+from hil.sim import robust, scenarios
+from hil.sim.car import CarOptions, bench_plant, tag
+from hil.sim.controllers import (
+    ALL_CONTROLLERS,
+    DEFAULT_DESIGN,
+    IN_PROCESS,
+    DesignError,
+    load_design,
+)
+from hil.sim.plant import PLANT_KINDS, PlantError, PlantSpec
 from hil.sim.road import RoadError
 from hil.sim.run import RunError, add_plots, progress_bar, run_scenario, sample_count
 from hil.sim.scenarios import Scenario
@@ -71,6 +85,27 @@ def _substeps(text: str) -> int:
     return value
 
 
+def _plant_options(p: argparse.ArgumentParser) -> None:
+    """The car on the bench (hil.sim.car); every value is range-checked there, naming the option."""
+    p.add_argument("--plant", choices=PLANT_KINDS, default="linear",
+                   help="linear (exact, default) or nonlinear (tyre lift-off, bump stops, "
+                        "actuator rate limit)")
+    p.add_argument("--plant-vehicle", type=Path, metavar="FILE",
+                   help="the bench car from this vehicle file, its [actuator] included "
+                        "(default: the design's car, ideal actuator)")
+    p.add_argument("--payload-kg", type=_finite("finite"), metavar="KG",
+                   help="added to the sprung mass (negative: lighter)")
+    for part in ("spring", "damping", "tire", "unsprung"):
+        p.add_argument(f"--{part}-scale", type=_finite("positive"), metavar="X",
+                       help=f"multiplies the {part} {'mass' if part == 'unsprung' else 'rate'}")
+    p.add_argument("--actuator-bandwidth-hz", type=_finite("positive"), metavar="HZ",
+                   help="first-order actuator lag")
+    p.add_argument("--delay-samples", type=_seed, metavar="N",
+                   help="transport delay of the force command, in sample periods")
+    p.add_argument("--force-rate-limit", type=_finite("positive"), metavar="N_S",
+                   help="actuator force-rate limit (N/s; --plant nonlinear)")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE, metavar="FILE",
                    help="vehicle file (default: %(default)s)")
@@ -91,7 +126,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="python -m hil", description=__doc__.split("\n")[0])
-    sub = top.add_subparsers(dest="command", required=True, metavar="{run,demo,list}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="{run,demo,robust,list}")
 
     run = sub.add_parser("run", help="one scenario with one controller")
     run.add_argument("--scenario", required=True, metavar="NAME",
@@ -110,18 +145,45 @@ def parser() -> argparse.ArgumentParser:
                      help="bias of the accelerometer (m/s²)")
     run.add_argument("--substeps", type=_substeps, default=1, metavar="N",
                      help="plant steps per sample period (road sampled that finely)")
+    _plant_options(run)
 
     demo = sub.add_parser("demo", help="class-b-30 and bump with firmware, c2 and passive")
     _common(demo)
     demo.add_argument("--controllers", default=",".join(DEMO_CONTROLLERS), metavar="LIST",
                       help="comma-separated (default: %(default)s)")
 
+    rob = sub.add_parser("robust", help="every car of the uncertainty box: C1, C2, passive "
+                                         "in-process, the firmware over CAN on a subset")
+    _common(rob)
+    rob.add_argument("--scenarios", default=",".join(robust.DEFAULT_SCENARIOS), metavar="LIST",
+                     help="comma-separated in-process scenarios (default: %(default)s)")
+    rob.add_argument("--controllers", default=",".join(robust.DEFAULT_CONTROLLERS),
+                     metavar="LIST", help="in-process controllers (default: %(default)s)")
+    rob.add_argument("--interior", type=_seed, metavar="N",
+                     help="interior points (default: the vehicle file's interior_points)")
+    rob.add_argument("--plant", choices=PLANT_KINDS, default="linear",
+                     help="plant of every run (default: %(default)s)")
+    rob.add_argument("--ideal-actuator", action="store_true",
+                     help="leave out the vehicle file's [actuator] (delay, lag)")
+    rob.add_argument("--bus-variants", choices=robust.BUS_CHOICES, default="corners",
+                     help="cars for the firmware over CAN (default: %(default)s: nominal and the "
+                          "4 sprung-mass x spring-rate corners)")
+    rob.add_argument("--bus-duration", type=_finite("positive"), default=robust.BUS_DURATION_S,
+                     metavar="S", help="seconds per firmware run (default: %(default)s)")
+    rob.add_argument("--bus-only", action="store_true", help=argparse.SUPPRESS)
+    rob.add_argument("--strict", action="store_true",
+                     help="exit 3 also when C1 is unstable, diverges or breaks a limit anywhere")
+    rob.add_argument("--out", type=Path, default=BUILD / "hil" / "robust", metavar="DIR",
+                     help="results directory (default: %(default)s)")
+
     sub.add_parser("list", help="print the scenario names")
     return top
 
 
-def default_out(scenario: str, controller: str) -> Path:
+def default_out(scenario: str, controller: str, plant_tag: str | None = None) -> Path:
     base = BUILD / "hil" / scenario
+    if plant_tag is not None:
+        base = base / plant_tag
     return base if controller == "firmware" else base / controller
 
 
@@ -143,7 +205,8 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
 
 
 def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scenario, str, Path]],
-              sensors: SensorSet) -> tuple[list[dict], int | None]:
+              sensors: SensorSet, plant: PlantSpec | None = None
+              ) -> tuple[list[dict], int | None]:
     """Run (scenario, controller, out_dir) jobs here, or all of them in one VM.
 
     Returns (metrics of each job, None), or ([], exit code of the VM run) after drawing that run's
@@ -153,7 +216,7 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
         sample_count(args.duration or sc.duration, vehicle.dt)
     iface, code = _resolve_bus(args, any(c == "firmware" for _, c, _ in jobs), argv)
     if code is None:
-        return [_one_run(args, vehicle, design, sc, c, iface, out, sensors)
+        return [_one_run(args, vehicle, design, sc, c, iface, out, sensors, plant)
                 for sc, c, out in jobs], None
     if code in (0, CHECK_FAILED) and not args.no_plots:
         _print_plots([add_plots(out, vehicle) for _, _, out in jobs])
@@ -167,7 +230,7 @@ def _print_plots(results: list[dict]) -> None:
 
 
 def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
-             out_dir: Path, sensors: SensorSet) -> dict:
+             out_dir: Path, sensors: SensorSet, plant: PlantSpec | None = None) -> dict:
     """Run one controller on one scenario, the float design alongside."""
     reference = None if controller == "float" else design.link("float")
     n_steps = (args.duration or scenario.duration) / vehicle.dt
@@ -185,7 +248,7 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
         return run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
                             seed=args.seed, reference=reference, sensors=sensors,
                             substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
-                            progress=progress)
+                            progress=progress, plant=plant)
 
 
 def _load(args):
@@ -193,13 +256,31 @@ def _load(args):
     return vehicle, load_design(vehicle, args.design)
 
 
+def _bench_plant(args, vehicle) -> tuple[PlantSpec, str | None]:
+    """The run's plant and its results folder tag (None: the design's car)."""
+    options = CarOptions(args.plant, args.payload_kg, args.spring_scale, args.damping_scale,
+                         args.tire_scale, args.unsprung_scale, args.actuator_bandwidth_hz,
+                         args.delay_samples, args.force_rate_limit)
+    plant_vehicle = None
+    if args.plant_vehicle is not None:
+        try:
+            plant_vehicle = load_vehicle(args.plant_vehicle)
+        except VehicleFileError as exc:
+            raise UsageError(f"--plant-vehicle: {exc}") from None
+    spec = bench_plant(vehicle, options, plant_vehicle)
+    spec.build(args.substeps)  # a plant that cannot step fails before anything is run
+    changed = options.changed() or plant_vehicle is not None
+    return spec, (tag(options, plant_vehicle) if changed else None)
+
+
 def cmd_run(args, argv: Sequence[str]) -> int:
     vehicle, design = _load(args)
     scenario = scenarios.build(args.scenario, vehicle, road_csv=args.road_csv, speed=args.speed)
     sensors = SensorSet.from_vehicle(vehicle, args.defl_bias, args.acc_bias)
-    out_dir = args.out or default_out(scenario.name, args.controller)
+    plant, plant_tag = _bench_plant(args, vehicle)
+    out_dir = args.out or default_out(scenario.name, args.controller, plant_tag)
     results, code = _run_jobs(args, argv, vehicle, design, [(scenario, args.controller, out_dir)],
-                              sensors)
+                              sensors, plant)
     if code is not None:
         return code
     print(format_table(results))
@@ -237,13 +318,15 @@ def format_table(results: list[dict]) -> str:
     """Comparison table: RMS and peaks, constraint verdicts, change against passive and float."""
     head = (f"{'scenario':<12} {'controller':<10} {'rms acc':>8} {'rms defl':>9} {'rms load':>9} "
             f"{'rms F':>7} {'pk acc':>7} {'pk defl':>8} {'pk load':>8} {'pk F':>7} "
-            f"{'stroke':>6} {'load':>5} {'force':>5} {'vs pass.':>8} {'vs float':>9}")
+            f"{'stroke':>6} {'load':>5} {'force':>5} {'vs pass.':>8} {'vs float':>9} "
+            f"{'lift':>6} {'stops':>5}")
     units = (f"{'':<12} {'':<10} {'m/s²':>8} {'mm':>9} {'N':>9} {'N':>7} {'m/s²':>7} "
-             f"{'mm':>8} {'N':>8} {'N':>7} {'':>6} {'':>5} {'':>5} {'acc':>8} {'acc':>9}")
+             f"{'mm':>8} {'N':>8} {'N':>7} {'':>6} {'':>5} {'':>5} {'acc':>8} {'acc':>9} "
+             f"{'ms':>6} {'hits':>5}")
     lines = [head, units]
     passive = {r["scenario"]: r["rms"]["body_acc"] for r in results if r["controller"] == "passive"}
     for r in results:
-        rms, pk, ok = r["rms"], r["peak"], r["constraints"]
+        rms, pk, ok, ev = r["rms"], r["peak"], r["constraints"], r["events"]
         base = passive.get(r["scenario"])
         vs_passive = (f"{100 * (rms['body_acc'] / base - 1):+7.1f}%"
                       if base and r["controller"] != "passive" else f"{'-':>8}")
@@ -255,11 +338,120 @@ def format_table(results: list[dict]) -> str:
             f"{1e3 * rms['susp_defl']:9.2f} {rms['tire_load']:9.1f} {rms['force']:7.1f} "
             f"{pk['body_acc']:7.2f} {1e3 * pk['susp_defl']:8.2f} {pk['tire_load']:8.1f} "
             f"{pk['force']:7.1f} {_verdict(ok['stroke_ok']):>6} {_verdict(ok['tire_load_ok']):>5} "
-            f"{_verdict(ok['force_ok']):>5} {vs_passive} {vs_float}")
+            f"{_verdict(ok['force_ok']):>5} {vs_passive} {vs_float} "
+            f"{1e3 * ev['liftoff_s']:6.0f} {ev['bump_stop_hits']:5d}")
+        if r.get("ride_height"):
+            rh = r["ride_height"]
+            ratio = rh["sag_ratio_to_passive"]
+            lines.append(f"{'':<12} {'':<10} ride height change {1e3 * rh['change_m']:+.1f} mm "
+                         f"(passive car {1e3 * rh['passive_change_m']:+.1f} mm"
+                         + (f", ratio {ratio:.2f})" if ratio is not None else ")"))
     lines.append("constraints judged on 3·RMS for random roads, peaks for bumps; "
                  "'vs float' = |ΔRMS body acc.| of the C1 implementations against the float\n"
-                 "design on the same road and noise (metrics.json has it for every run)")
+                 "design on the same road and noise (metrics.json has it for every run); lift = "
+                 "time with the tyre contact force <= 0,\nstops = entries beyond ±S_max "
+                 "(the nonlinear plant's bump stops)")
     return "\n".join(lines)
+
+
+def _list(text: str, option: str, allowed: Sequence[str]) -> list[str]:
+    items = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in items if c not in allowed]
+    if bad or not items:
+        raise UsageError(f"{option}: unknown {bad or items!r}; choose from {', '.join(allowed)}")
+    return items
+
+
+def cmd_robust(args, argv: Sequence[str]) -> int:
+    """Every car of the box in-process, the firmware on a subset over CAN (one VM), summary."""
+    vehicle, design = _load(args)
+    names = _list(args.scenarios, "--scenarios",
+                  [n for n in scenarios.names() if n != "csv"])
+    scs = [scenarios.build(n, vehicle) for n in names]
+    controllers = tuple(_list(args.controllers, "--controllers", IN_PROCESS))
+    for sc in scs:
+        sample_count(args.duration or sc.duration, vehicle.dt)
+    sample_count(args.bus_duration, vehicle.dt)
+    actuator = Actuator() if args.ideal_actuator else vehicle.actuator
+    all_cars = robust.cars(vehicle, plant_kind=args.plant, actuator=actuator,
+                           interior_points=args.interior)
+    bus_cars = robust.bus_variants(vehicle, args.bus_variants, all_cars)
+    for car in [*all_cars, *bus_cars]:
+        car.plant.build()  # a plant that cannot step fails before anything runs
+    bus_dir = args.out / "bus"
+    if args.bus_only:
+        iface, _ = _resolve_bus(args, True, argv)
+        if iface is None:
+            raise UsageError("--bus-only: needs a CAN interface here (vcan0), not a VM")
+        _robust_bus(args, vehicle, design, bus_cars, iface, bus_dir)
+        return 0
+    for name in ("summary.json", "robust.png"):
+        (args.out / name).unlink(missing_ok=True)
+    shutil.rmtree(bus_dir, ignore_errors=True)
+
+    def progress(done: int, total: int, car) -> None:
+        print(f"robust: {done}/{total} {car.kind} {car.variant.name}", file=sys.stderr,
+              flush=True)
+
+    entries = robust.run_all(all_cars, vehicle, design, scs, controllers=controllers,
+                             duration=args.duration or robust.DEFAULT_DURATION_S,
+                             seed=args.seed, progress=progress)
+    bus = []
+    if bus_cars:
+        iface, code = _resolve_bus(args, True, [*argv, "--bus-only"])
+        if code is not None and code != 0:
+            raise RuntimeError(f"the firmware runs in the VM failed (exit {code})")
+        if iface is not None:
+            _robust_bus(args, vehicle, design, bus_cars, iface, bus_dir)
+        float_link = design.link("float")
+        for k, car in enumerate(bus_cars):
+            path = bus_dir / f"{k:02d}" / "metrics.json"
+            try:
+                result = json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, json.JSONDecodeError) as exc:
+                raise RuntimeError(f"firmware run on {car.variant.name}: no results "
+                                   f"({exc})") from None
+            bus.append(robust.bus_entry(car, result, robust.spectral_radius(car.plant,
+                                                                            float_link)))
+    doc = robust.summary(vehicle, design, entries, bus, scenarios=names, controllers=controllers,
+                         duration=args.duration or robust.DEFAULT_DURATION_S,
+                         bus_choice=args.bus_variants, bus_duration=args.bus_duration,
+                         plant_kind=args.plant, actuator=actuator, seed=args.seed)
+    write_json(args.out / "summary.json", doc)
+    print(robust.format_table(doc))
+    if not args.no_plots:
+        from hil.sim.plots import write_robust_plot  # matplotlib only when plotting
+
+        print(f"plot: {write_robust_plot(args.out / 'robust.png', doc)}")
+    print(f"results: {args.out / 'summary.json'}")
+    failed = [b for b in bus if not b["within_1pct"]]
+    for b in failed:
+        rel = "no reference" if b["rel_err"] is None else f"{100 * b['rel_err']:.3f} %"
+        print(f"FAIL: firmware on {b['name']}: differs from the float design by {rel} (limit "
+              f"{100 * robust.REL_ERR_LIMIT:g} %)"
+              + ("" if b["stable"] else "; the loop is unstable on this car"), file=sys.stderr)
+    c1 = doc["verdict"].get("float") or doc["verdict"].get("fixed")
+    if c1 is not None and not c1["robust"]:
+        print(f"NOT ROBUST: C1 unstable on {len(c1['unstable'])} of {len(entries)} cars, "
+              f"diverged on {len(c1['diverged_runs'])}, limits broken on "
+              f"{len(c1['limits_broken'])}", file=sys.stderr)
+    strict_fail = args.strict and c1 is not None and not c1["robust"]
+    return CHECK_FAILED if failed or strict_fail else 0
+
+
+def _robust_bus(args, vehicle, design, bus_cars, iface: str, bus_dir: Path) -> None:
+    """The firmware over CAN on each bus car, the float design beside it (one ECU per run)."""
+    scenario = scenarios.build(robust.BUS_SCENARIO, vehicle)
+    sensors = SensorSet.from_vehicle(vehicle)
+    kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
+    for k, car in enumerate(bus_cars):
+        out_dir = bus_dir / f"{k:02d}"
+        print(f"robust: firmware over {iface} on {car.variant.name}", file=sys.stderr, flush=True)
+        with can_link.firmware_link(iface, log_path=out_dir / "bus.log", realtime=args.realtime,
+                                    period_s=vehicle.dt, **kwargs) as link:
+            run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.bus_duration,
+                         seed=args.seed, reference=design.link("float"), sensors=sensors,
+                         plots=False, plant=car.plant)
 
 
 def _verdict(ok: bool) -> str:
@@ -273,10 +465,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "list":
         print("\n".join(scenarios.names()))
         return 0
-    sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
+    sub = {"run": cmd_run, "demo": cmd_demo, "robust": cmd_robust}[args.command]
     try:
         return sub(args, argv)
-    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError) as exc:
+    except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError,
+            PlantError) as exc:
         print(f"python -m hil {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (RuntimeError, OSError, ArithmeticError) as exc:

@@ -65,6 +65,8 @@ STATE_NAMES = ("susp_defl_m", "body_vel_m_s", "tire_defl_m", "wheel_vel_m_s")
 PLANT_KINDS = ("linear", "nonlinear")
 # Bump-stop stiffness as a multiple of the suspension spring rate: stiff elastic stops.
 STOP_STIFFNESS_RATIO = 15.0
+# RK4 on the nonlinear plant: the stiffest mode (wheel on tyre and bump stop) times the step.
+RK4_MAX_OMEGA_H = 0.5
 # What a plant records at t_k with the new command accepted, in this order.
 OUTPUTS = ("body_acc", "susp_defl", "tire_defl", "tire_load", "applied_force", "tire_force",
            "stop_force")
@@ -368,6 +370,11 @@ class NonlinearQuarterCar:
         self.rate = actuator.force_rate_limit
         self.k_stop = stop_ratio * vehicle.ks
         self.static_tire = (vehicle.ms + vehicle.mu) * vehicle.g
+        omega = math.sqrt((self.k_stop + vehicle.ks + vehicle.kt) / vehicle.mu)
+        if omega * self.h > RK4_MAX_OMEGA_H:
+            need = math.ceil(omega * self.period / RK4_MAX_OMEGA_H)
+            raise PlantError(f"--substeps: the nonlinear plant's stiffest mode ({omega:.0f} rad/s) "
+                             f"needs omega h <= {RK4_MAX_OMEGA_H:g}; use --substeps {need} or more")
         self.reset()
 
     def reset(self) -> None:

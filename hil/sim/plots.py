@@ -90,3 +90,47 @@ def write_plots(out_dir: Path, t, zr, run, reference, vehicle: Vehicle, title: s
     paths.append(_save(fig, out_dir / "psd.png"))
     return paths
 
+
+
+def write_robust_plot(path: Path, doc: dict) -> Path:
+    """``robust.png``: per car of the box, RMS body acceleration on the random road and the limit
+    ratios of every controller, unstable loops marked (``hil.sim.robust`` summary)."""
+    cars = doc["cars"]
+    road = next((s for s in doc["scenarios"] if not s.startswith(("bump", "speed-bump"))),
+                doc["scenarios"][0])
+    idx = [c["index"] for c in cars]
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(11, 11))
+    labels = {"float": "C1 (float)", "fixed": "C1 (fixed point)", "c2": "C2", "lqg": "LQG",
+              "passive": "passive"}
+    for n, name in enumerate(doc["controllers"]):
+        acc, ratio = [], {k: [] for k in ("susp_defl", "tire_load", "force")}
+        for c in cars:
+            run = c["controllers"][name]["scenarios"][road]
+            acc.append(run["rms_body_acc"] if run["finite"] else float("nan"))
+            for k in ratio:
+                vals = [r["limit_ratios"][k] for r in c["controllers"][name]["scenarios"].values()
+                        if r["finite"]]
+                ratio[k].append(max(vals) if vals else float("nan"))
+        style = {"marker": "o" if name != "fixed" else "x", "ms": 4, "lw": 0.8,
+                 "label": labels.get(name, name), "color": f"C{n}"}
+        axes[0].plot(idx, acc, **style)
+        for ax, k in zip(axes[1:], ratio, strict=True):
+            ax.plot(idx, ratio[k], **style)
+        unstable = [c["index"] for c in cars if not c["controllers"][name]["stable"]]
+        if unstable and name != "fixed":
+            axes[0].plot(unstable, [acc[idx.index(i)] for i in unstable], ls="none", marker="s",
+                         mfc="none", mec="tab:red", ms=9)
+    axes[0].set_ylabel(f"RMS body acc. (m/s²)\n{road}")
+    axes[0].set_title(f"uncertainty box ({len(cars)} cars): red squares = unstable loop")
+    for ax, what in zip(axes[1:], ("stroke", "tyre load", "force"), strict=True):
+        ax.axhline(1.0, color="tab:red", lw=0.8, ls=":")
+        ax.set_ylabel(f"{what} / limit\n(worst scenario)")
+        ax.set_yscale("log")
+    for ax in axes:
+        ax.grid(True, lw=0.3)
+    axes[0].legend(fontsize=8, ncol=len(doc["controllers"]))
+    kinds = [c["kind"] for c in cars]
+    axes[-1].set_xlabel("car index in summary.json (0 nominal, then "
+                        f"{kinds.count('vertex')} vertices, {kinds.count('interior')} interior)")
+    fig.tight_layout()
+    return _save(fig, Path(path))
