@@ -8,7 +8,7 @@ HIL_BUS    ?= auto
 # A VEHICLE given on the command line or in the environment means: regenerate for it first.
 HIL_VEHICLE_GIVEN := $(filter command line environment,$(origin VEHICLE))
 
-.PHONY: hil test-hil bench-hil
+.PHONY: hil test-hil bench-hil robust
 
 # make hil SCENARIO=name [VEHICLE=file] [CONTROLLER=firmware|float|c2|lqg|passive|fixed]
 hil: $(VENV_STAMP)
@@ -29,3 +29,8 @@ test-hil: $(VENV_STAMP) firmware design-json
 
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json
+
+# Every car of the vehicle file's uncertainty box: C1 (float and fixed point), C2 and passive
+# in-process, the firmware over CAN on nominal + 4 corners in ONE VM; build/hil/robust/.
+robust: $(VENV_STAMP) firmware design-json
+	$(PY) -m hil robust --vehicle $(VEHICLE) --bus $(HIL_BUS)

@@ -66,3 +66,32 @@ def test_relative_error():
     assert metrics.relative_error(1.01, 1.0) == pytest.approx(0.01)
     assert metrics.relative_error(0.0, 0.0) == 0.0
     assert metrics.relative_error(1.0, 0.0) == math.inf
+
+
+def test_events_count_lift_off_time_and_stop_entries():
+    dt = 1e-3
+    tyre = np.array([5.0, 0.0, 0.0, 3.0, 0.0, 2.0, -1.0, -2.0])  # linear plant: may be < 0
+    defl = np.array([0.0, 0.09, 0.1, 0.0, -0.081, -0.09, 0.0, 0.08])  # 0.08 itself is inside
+    stop = np.array([0.0, 1.0, 2.0, 0.0, -0.5, -1.5, 0.0, 0.0])
+    ev = metrics.events({"tire_force": tyre, "susp_defl": defl, "stop_force": stop}, dt, 0.08)
+    assert ev == {"liftoff_s": pytest.approx(5e-3), "liftoff_events": 3, "min_tire_force_N": -2.0,
+                  "bump_stop_hits": 2, "bump_stop_s": pytest.approx(4e-3),
+                  "peak_stop_force_N": 2.0}
+    starts_off = metrics.events({"tire_force": np.zeros(3), "susp_defl": np.zeros(3),
+                                 "stop_force": np.zeros(3)}, dt, 0.08)
+    assert starts_off["liftoff_events"] == 1 and starts_off["bump_stop_hits"] == 0
+
+
+def test_ride_height_against_the_passive_sag(vehicle):
+    from hil.sim.plant import BodyLoad
+
+    load = BodyLoad(payload_kg=50.0, payload_at_s=1.0, settle_s=0.5)
+    t = np.arange(3000) * 1e-3
+    sag = -50.0 * vehicle.g / vehicle.ks
+    defl = np.where(t >= 1.0, sag, 0.0) + 1e-4
+    rh = metrics.ride_height(t, defl, load, vehicle)
+    assert rh["change_m"] == pytest.approx(sag) and rh["passive_change_m"] == pytest.approx(sag)
+    assert rh["sag_ratio_to_passive"] == pytest.approx(1.0)
+    assert rh["windows_s"] == [[0.5, 1.0], [2.5, 3.0]]
+    with pytest.raises(ValueError, match="lengthen --duration"):
+        metrics.ride_height(t[:900], defl[:900], load, vehicle)

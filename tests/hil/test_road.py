@@ -173,3 +173,20 @@ def test_csv_missing_or_too_short(tmp_path):
     path.write_text("distance_m,height_m\n0,0\n10,0\n")
     with pytest.raises(RoadError, match="short.csv: profile is 10 m long but the run travels"):
         read_profile_csv(path).heights(np.array([0.0, 12.0]), np.random.default_rng(0))
+
+
+def test_load_scenarios(vehicle):
+    payload = scenarios.build("payload-step", vehicle)
+    assert payload.load.payload_kg == scenarios.PAYLOAD_KG and payload.load.payload_at_s == 2.0
+    assert payload.load.body_force(1.999, vehicle.g) == 0.0
+    assert payload.load.body_force(2.0, vehicle.g) == pytest.approx(-100.0 * vehicle.g)
+    assert payload.duration > payload.load.payload_at_s + 2 * payload.load.settle_s
+    braking = scenarios.build("body-force", vehicle)
+    plateau = braking.load.force_at_s + braking.load.ramp_s + 1.0
+    assert braking.load.body_force(plateau, vehicle.g) == pytest.approx(
+        -0.3 * vehicle.g * vehicle.ms)
+    assert braking.load.added_mass(plateau) == 0.0
+    assert braking.load.body_force(braking.duration - 1e-3, vehicle.g) == 0.0
+    for sc in (payload, braking):
+        assert sc.judge == "3rms" and sc.road.profile.road_class == "B"
+        assert sc.name in scenarios.names()
