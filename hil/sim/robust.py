@@ -185,15 +185,22 @@ def run_car(car: Car, vehicle: Vehicle, design: Design, scenarios: list[Scenario
 def _one(sc: Scenario, vehicle: Vehicle, car: Car, link, sensors: SensorSet, duration: float,
          seed: int) -> dict:
     try:
-        _, _, [trace] = simulate(sc, vehicle, [link], duration=duration, seed=seed,
-                                 sensors=sensors, plant=car.plant)
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is checked below
+            _, _, [trace] = simulate(sc, vehicle, [link], duration=duration, seed=seed,
+                                     sensors=sensors, plant=car.plant)
         rms_values, peak_values = metrics.summary(trace.signals())
+        # A clamped force can stay finite while the controller's own state has overflowed.
+        state = np.asarray(getattr(link, "x", []), dtype=float)
+        if not np.all(np.isfinite(state)):
+            raise ArithmeticError(f"controller {link.name}: state non-finite at the end of the "
+                                  "run (the force was held at its clamp)")
     except (ArithmeticError, ValueError) as exc:  # non-finite loop, fixed-point bound left
         return {"finite": False, "diverged": True, "reason": str(exc)}
     level = ({k: 3 * v for k, v in rms_values.items()} if sc.judge == "3rms" else peak_values)
     ratios = _ratios(level, car.plant.vehicle)
     saturated = float(np.mean(np.abs(trace.force) >= car.plant.vehicle.f_max * (1 - 1e-9)))
-    return {"finite": True, "rms_body_acc": rms_values["body_acc"], "judged_on": sc.judge,
+    return {"finite": True, "diverged": False, "rms_body_acc": rms_values["body_acc"],
+            "judged_on": sc.judge,
             "limit_ratios": ratios,
             "limits_ok": bool(ratios["susp_defl"] <= 1 and ratios["tire_load"] < 1
                               and ratios["force"] <= 1 + 1e-9),
