@@ -318,11 +318,11 @@ def format_table(results: list[dict]) -> str:
     """Comparison table: RMS and peaks, constraint verdicts, change against passive and float."""
     head = (f"{'scenario':<12} {'controller':<10} {'rms acc':>8} {'rms defl':>9} {'rms load':>9} "
             f"{'rms F':>7} {'pk acc':>7} {'pk defl':>8} {'pk load':>8} {'pk F':>7} "
-            f"{'stroke':>6} {'load':>5} {'force':>5} {'vs pass.':>8} {'vs float':>9} "
-            f"{'lift':>6} {'stops':>5}")
+            f"{'stroke':>6} {'load':>5} {'force':>5} {'lift':>5} {'stops':>5} {'vs pass.':>8} "
+            f"{'vs float':>9}")
     units = (f"{'':<12} {'':<10} {'m/s²':>8} {'mm':>9} {'N':>9} {'N':>7} {'m/s²':>7} "
-             f"{'mm':>8} {'N':>8} {'N':>7} {'':>6} {'':>5} {'':>5} {'acc':>8} {'acc':>9} "
-             f"{'ms':>6} {'hits':>5}")
+             f"{'mm':>8} {'N':>8} {'N':>7} {'':>6} {'':>5} {'':>5} {'ms':>5} {'hits':>5} "
+             f"{'acc':>8} {'acc':>9}")
     lines = [head, units]
     passive = {r["scenario"]: r["rms"]["body_acc"] for r in results if r["controller"] == "passive"}
     for r in results:
@@ -338,8 +338,8 @@ def format_table(results: list[dict]) -> str:
             f"{1e3 * rms['susp_defl']:9.2f} {rms['tire_load']:9.1f} {rms['force']:7.1f} "
             f"{pk['body_acc']:7.2f} {1e3 * pk['susp_defl']:8.2f} {pk['tire_load']:8.1f} "
             f"{pk['force']:7.1f} {_verdict(ok['stroke_ok']):>6} {_verdict(ok['tire_load_ok']):>5} "
-            f"{_verdict(ok['force_ok']):>5} {vs_passive} {vs_float} "
-            f"{1e3 * ev['liftoff_s']:6.0f} {ev['bump_stop_hits']:5d}")
+            f"{_verdict(ok['force_ok']):>5} {1e3 * ev['liftoff_s']:5.0f} "
+            f"{ev['bump_stop_hits']:5d} {vs_passive} {vs_float}")
         if r.get("ride_height"):
             rh = r["ride_height"]
             ratio = rh["sag_ratio_to_passive"]
