@@ -214,6 +214,8 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
     """
     for sc, _, _ in jobs:  # before a VM boots or an ECU starts
         sample_count(args.duration or sc.duration, vehicle.dt)
+        if sc.load is not None and (why := sc.load.too_short(args.duration or sc.duration)):
+            raise UsageError(f"--duration: {why}")
     iface, code = _resolve_bus(args, any(c == "firmware" for _, c, _ in jobs), argv)
     if code is None:
         return [_one_run(args, vehicle, design, sc, c, iface, out, sensors, plant)

@@ -189,6 +189,16 @@ class BodyLoad:
             loaded = (max(start + self.ramp_s, end - self.settle_s), end)
         return (max(0.0, start - self.settle_s), start), loaded
 
+    def too_short(self, duration: float) -> str | None:
+        """Why a run of ``duration`` s cannot measure the ride height, or None."""
+        (b0, b1), (l0, l1) = self.windows(duration)
+        on = self.payload_at_s if self.payload_kg else self.force_at_s + self.ramp_s
+        if b1 <= b0 or l1 > duration or l0 < on + self.settle_s:
+            return (f"{duration:g} s does not cover the ride-height windows [{b0:g}, {b1:g}) and "
+                    f"[{l0:g}, {l1:g}) s of this load, the second {self.settle_s:g} s or more "
+                    f"after it is on at {on:g} s")
+        return None
+
     def static_force(self, g: float) -> float:
         """The body force once the load is fully on (N): −Δm g, or the profile's plateau."""
         return -self.payload_kg * g if self.payload_kg else self.force_N

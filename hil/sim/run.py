@@ -189,6 +189,8 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     """
     duration = scenario.duration if duration is None else duration
     sample_count(duration, vehicle.dt)  # bad settings fail before anything is touched
+    if scenario.load is not None and (why := scenario.load.too_short(duration)):
+        raise RunError(f"--duration: {why}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in OUTPUT_FILES:

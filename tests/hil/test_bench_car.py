@@ -122,6 +122,7 @@ def test_cli_run_on_another_car(design_path, tmp_path, capsys, monkeypatch):
     (["--delay-samples", "-1"], "--delay-samples"),
     (["--plant", "cubic"], "--plant"),
     (["--plant-vehicle", "nowhere.toml"], "--plant-vehicle: nowhere.toml"),
+    (["--scenario", "payload-step", "--duration", "3"], "--duration: 3 s does not cover"),
 ])
 def test_cli_bad_plant_options_exit_2_and_write_nothing(design_path, tmp_path, capsys, extra,
                                                        named):
