@@ -371,8 +371,8 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
                   [n for n in scenarios.names() if n != "csv"])
     scs = [scenarios.build(n, vehicle) for n in names]
     controllers = tuple(_list(args.controllers, "--controllers", IN_PROCESS))
-    for sc in scs:
-        sample_count(args.duration or sc.duration, vehicle.dt)
+    if args.duration is not None:
+        sample_count(args.duration, vehicle.dt)
     sample_count(args.bus_duration, vehicle.dt)
     actuator = Actuator() if args.ideal_actuator else vehicle.actuator
     all_cars = robust.cars(vehicle, plant_kind=args.plant, actuator=actuator,

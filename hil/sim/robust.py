@@ -159,7 +159,9 @@ def run_car(car: Car, vehicle: Vehicle, design: Design, scenarios: list[Scenario
         rho = spectral_radius(car.plant, None if source == "passive" else link)
         entry: dict = {"spectral_radius": rho, "stable": bool(rho < 1.0), "scenarios": {}}
         for sc in scenarios:
-            dur = duration if (duration is not None and sc.judge == "3rms") else sc.duration
+            # --duration shortens the random roads; bumps and loads keep their own timing.
+            plain = sc.judge == "3rms" and sc.load is None
+            dur = duration if (duration is not None and plain) else sc.duration
             entry["scenarios"][sc.name] = _one(sc, vehicle, car, design.link(name), sensors,
                                                dur, seed)
         ctrl_entries[name] = entry
@@ -186,7 +188,7 @@ def _one(sc: Scenario, vehicle: Vehicle, car: Car, link, sensors: SensorSet, dur
          seed: int) -> dict:
     try:
         with np.errstate(over="ignore", invalid="ignore"):  # divergence is checked below
-            _, _, [trace] = simulate(sc, vehicle, [link], duration=duration, seed=seed,
+            t, _, [trace] = simulate(sc, vehicle, [link], duration=duration, seed=seed,
                                      sensors=sensors, plant=car.plant)
         rms_values, peak_values = metrics.summary(trace.signals())
         # A clamped force can stay finite while the controller's own state has overflowed.
@@ -199,7 +201,9 @@ def _one(sc: Scenario, vehicle: Vehicle, car: Car, link, sensors: SensorSet, dur
     level = ({k: 3 * v for k, v in rms_values.items()} if sc.judge == "3rms" else peak_values)
     ratios = _ratios(level, car.plant.vehicle)
     saturated = float(np.mean(np.abs(trace.force) >= car.plant.vehicle.f_max * (1 - 1e-9)))
-    return {"finite": True, "diverged": False, "rms_body_acc": rms_values["body_acc"],
+    extra = ({"ride_height": metrics.ride_height(t, trace.susp_defl, sc.load, car.plant.vehicle)}
+             if sc.load is not None else {})
+    return {**extra,"finite": True, "diverged": False, "rms_body_acc": rms_values["body_acc"],
             "judged_on": sc.judge,
             "limit_ratios": ratios,
             "limits_ok": bool(ratios["susp_defl"] <= 1 and ratios["tire_load"] < 1

@@ -14,9 +14,10 @@
 
 The cosine bump starts at t = 0 as Eq. 30 writes it (3 s: the crossing and the settling, as the
 design's bump check); the arcs start 2 m down the road. Random roads are judged on 3·RMS, bumps on
-peaks; the load scenarios on 3·RMS too (the load moves the static equilibrium, and the deflection
-and tyre load are measured from the unloaded one, so a sag counts against the stroke) and report
-the ride-height change (``hil.sim.metrics.ride_height``).
+peaks; the load scenarios on peaks too (the load moves the static equilibrium, and the deflection
+and tyre load are measured from the unloaded one, so a sag counts against the stroke; 3·RMS of a
+signal with such an offset would say little) and report the ride-height change
+(``hil.sim.metrics.ride_height``).
 """
 
 from __future__ import annotations
@@ -104,12 +105,12 @@ def build(name: str, vehicle: Vehicle, *, road_csv: str | Path | None = None,
                             f"speed bump {['I', 'II', 'III'][i - 1]}: arc A {amp:g} m, "
                             f"L {length:g} m, {v / KMH:g} km/h on class B")
     if name == "payload-step":
-        return Scenario(name, Road(random("B"), Motion(30.0)), 10.0, "3rms",
+        return Scenario(name, Road(random("B"), Motion(30.0)), 10.0, "peak",
                         f"+{PAYLOAD_KG:g} kg payload at t = {LOAD_AT_S:g} s, class B, 30 m/s",
                         BodyLoad(payload_kg=PAYLOAD_KG, payload_at_s=LOAD_AT_S, settle_s=2.0))
     if name == "body-force":
         force = -BODY_FORCE_G * vehicle.g * vehicle.ms
-        return Scenario(name, Road(random("B"), Motion(30.0)), 8.0, "3rms",
+        return Scenario(name, Road(random("B"), Motion(30.0)), 8.0, "peak",
                         f"braking load transfer {force:.0f} N ({BODY_FORCE_G:g} g ms) from "
                         f"t = {LOAD_AT_S:g} s, class B, 30 m/s",
                         BodyLoad(force_N=force, force_at_s=LOAD_AT_S, ramp_s=0.5, hold_s=3.0,

@@ -188,5 +188,5 @@ def test_load_scenarios(vehicle):
     assert braking.load.added_mass(plateau) == 0.0
     assert braking.load.body_force(braking.duration - 1e-3, vehicle.g) == 0.0
     for sc in (payload, braking):
-        assert sc.judge == "3rms" and sc.road.profile.road_class == "B"
+        assert sc.judge == "peak" and sc.road.profile.road_class == "B"
         assert sc.name in scenarios.names()
