@@ -9,7 +9,7 @@ HIL_BUS    ?= auto
 HIL_GEN_VEHICLE_SHA = sed -n 's/^ \* vehicle .* sha256 \([0-9a-f]*\)$$/\1/p' \
 	$(FW_GEN_DIR)/controller_tables.h
 
-.PHONY: hil test-hil bench-hil
+.PHONY: hil test-hil bench-hil robust
 
 # make hil SCENARIO=name [VEHICLE=file] [CONTROLLER=firmware|float|c2|lqg|passive|fixed]
 hil: $(VENV_STAMP)
@@ -32,3 +32,8 @@ test-hil: $(VENV_STAMP) firmware design-json
 
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json
+
+# Every car of the vehicle file's uncertainty box: C1 (float and fixed point), C2 and passive
+# in-process, the firmware over CAN on nominal + 4 corners in ONE VM; build/hil/robust/.
+robust: $(VENV_STAMP) firmware design-json
+	$(PY) -m hil robust --vehicle $(VEHICLE) --bus $(HIL_BUS)
