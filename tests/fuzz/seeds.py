@@ -13,8 +13,8 @@ import math
 from pathlib import Path
 
 from codegen.files import write_text_atomic
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import E2ESender
-from hil.can.link import load_protocol
 
 CORPUS = Path(__file__).resolve().parent / "corpus"
 FRAME, SENSOR, TICK, SILENCE, BURST = 0, 1, 2, 3, 7
@@ -46,7 +46,7 @@ def program(mode: int, frames: list[bytes], can_id: int = 0x100, tick: bool = Fa
 
 
 def seeds() -> dict[str, bytes]:
-    db = load_protocol()
+    db = load_database()
     good = sensor_frames(20, db)
     bad_crc = bytearray(good[10])
     bad_crc[0] ^= 0x5A

@@ -13,6 +13,7 @@ from pathlib import Path
 import e2e as autosar_e2e  # the autosar-e2e package
 import pytest
 
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import (
     COUNTER_MODULUS,
     MAX_COUNTER,
@@ -24,7 +25,6 @@ from hil.can.e2e import (
     frame_crc,
     protect,
 )
-from hil.can.link import load_protocol
 
 REPO = Path(__file__).resolve().parents[2]
 CORE = REPO / "firmware" / "core"
@@ -96,7 +96,7 @@ def e2e_frames() -> list[tuple[str, int, int]]:
     CRC is the 8-bit signal ending in "CRC", the counter the 4-bit one ending in "Counter" in the
     low nibble of the next byte (Profile 1's layout at a byte offset)."""
     frames = []
-    for msg in load_protocol().messages:
+    for msg in load_database().messages:
         crc = next(s for s in msg.signals if s.name.endswith("CRC"))
         counter = next(s for s in msg.signals if s.name.endswith("Counter"))
         assert (crc.length, counter.length) == (8, 4), msg.name
