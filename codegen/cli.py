@@ -13,7 +13,7 @@ from pathlib import Path
 from codegen.files import write_json
 from codegen.implement.quantize import QuantizationError
 from codegen.output import emit
-from codegen.output.summary import design_json, summary, table
+from codegen.output.summary import design_json, robustness_json, robustness_table, summary, table
 from codegen.pipeline import CONTROLLERS, InputError, run
 from codegen.verify import golden
 
@@ -64,8 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     doc = summary(result)
     write_json(args.build_dir / "design.json", design_json(result))
     write_json(args.build_dir / "summary.json", doc)
+    robust = robustness_json(result)
+    write_json(args.build_dir / "robustness.json", robust)
     if say:
         print(table(doc))
+        print(robustness_table(robust))
     if args.golden:
         for comp in result.comparisons.values():
             path = golden.write_csv(args.golden / f"{comp.name}.csv", comp)

@@ -110,7 +110,7 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
     say(f"design: {vehicle.path.name}")
     design = (design_all or synthesis.design_all)(vehicle, say)
     plant = design.plant
-    dp = dz.plant_zoh(plant, vehicle.dt)
+    dp = design.sampled_plant
     discrete, loops = {}, {}
     for name in CONTROLLERS:
         ctrl = design.controllers[name]

@@ -125,18 +125,33 @@ def simulate(loop: ClosedLoop, w: np.ndarray, dt: float) -> np.ndarray:
 
     ``w`` is (N, nw) at t_k = k dt; returns (N, nz).
     """
-    n, m = loop.B.shape
-    # exp([[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt) holds the FOH input matrices (Franklin & Powell).
-    big = np.zeros((n + 2 * m, n + 2 * m))
-    big[:n, :n], big[:n, n:n + m], big[n:n + m, n + m:] = loop.A, loop.B, np.eye(m) / dt
-    phi = scipy.linalg.expm(big * dt)
-    ad, g1, g2 = phi[:n, :n], phi[:n, n:n + m], phi[:n, n + m:]
-    # ξ_{k+1} = ad ξ_k + b0 w_k + b1 w_{k+1}; the input terms are formed for all k at once
-    drive = w[:-1] @ (g1 - g2).T + w[1:] @ g2.T
-    states = np.zeros((len(w), n))
+    return simulate_many([loop], w, dt)[0]
+
+
+def simulate_many(loops: list[ClosedLoop], w: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`simulate` for several loops of the same shape on the same input, stepped together
+    (one batched matrix product per step instead of one per loop); returns (loops, N, nz)."""
+    n, m = loops[0].B.shape
+    ads, drives, cs, ds = [], [], [], []
+    for loop in loops:
+        # exp([[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt) holds the FOH input matrices (Franklin &
+        # Powell).
+        big = np.zeros((n + 2 * m, n + 2 * m))
+        big[:n, :n], big[:n, n:n + m], big[n:n + m, n + m:] = loop.A, loop.B, np.eye(m) / dt
+        phi = scipy.linalg.expm(big * dt)
+        ad, g1, g2 = phi[:n, :n], phi[:n, n:n + m], phi[:n, n + m:]
+        # ξ_{k+1} = ad ξ_k + b0 w_k + b1 w_{k+1}; the input terms are formed for all k at once
+        ads.append(ad)
+        drives.append(w[:-1] @ (g1 - g2).T + w[1:] @ g2.T)
+        cs.append(loop.C)
+        ds.append(loop.D)
+    ad_t = np.transpose(np.array(ads), (0, 2, 1))
+    drive = np.array(drives)
+    states = np.zeros((len(loops), len(w), n))
     for k in range(len(w) - 1):
-        states[k + 1] = ad @ states[k] + drive[k]
-    return states @ loop.C.T + w @ loop.D.T
+        states[:, k + 1] = np.einsum("lj,lji->li", states[:, k], ad_t) + drive[:, k]
+    return np.einsum("lkn,lzn->lkz", states, np.array(cs)) + np.einsum(
+        "kw,lzw->lkz", w, np.array(ds))
 
 
 def bump_peaks(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, height: float,
@@ -145,15 +160,23 @@ def bump_peaks(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, height:
 
     The road crosses the bump in ``length / speed`` s; ``duration`` must cover the settling after.
     """
+    return bump_peaks_many([plant], ctrl, [vehicle], height, length, speed, duration, dt)[0]
+
+
+def bump_peaks_many(plants: list[Plant], ctrl: ObserverController, vehicles: list[Vehicle],
+                    height: float, length: float, speed: float, duration: float, dt: float
+                    ) -> list[dict[str, float]]:
+    """:func:`bump_peaks` of one controller on several cars (same road, same plant shape)."""
     if not duration > length / speed:
         raise ValueError(f"bump_peaks: duration {duration!r} s is shorter than the bump "
                          f"({length / speed:.3f} s)")
     t = np.arange(0.0, duration, dt)
     zr, zr_dot = bump_profile(t, height, length, speed)
-    w = np.zeros((len(t), plant.Bw.shape[1]))
-    w[:, 0] = road_noise_for_profile(plant, zr, zr_dot)
-    z = simulate(closed_loop(plant, ctrl), w, dt) * output_scales(vehicle)
-    return dict(zip(QUANTITIES, map(float, np.max(np.abs(z), axis=0)), strict=True))
+    w = np.zeros((len(t), plants[0].Bw.shape[1]))
+    w[:, 0] = road_noise_for_profile(plants[0], zr, zr_dot)
+    z = simulate_many([closed_loop(p, ctrl) for p in plants], w, dt)
+    return [dict(zip(QUANTITIES, map(float, np.max(np.abs(zi), axis=0) * output_scales(v)),
+                     strict=True)) for zi, v in zip(z, vehicles, strict=True)]
 
 
 def passive_controller() -> ObserverController:

@@ -402,3 +402,37 @@ def sampled_loop_check(dp: DiscretePlant, ctrl, with_margin: bool = True,
         f"sampled actuator vector margin {m.vector:.3f} < {margin_min:g} "
         f"(at {m.freq_rad_s:.3g} rad/s)")
     return SampledCheck(rho, m.vector, m.freq_rad_s, reason)
+
+
+def with_sample_delay(dp: DiscretePlant, samples: int) -> DiscretePlant:
+    """The sampled plant behind a transport delay of ``samples`` whole periods.
+
+    A shift register ``r`` holds the past commands: ``r1⁺ = u_k``, ``r_{i+1}⁺ = r_i``, and the car
+    gets ``u_{k−n} = r_n``. An accelerometer with force feed-through (``Dyu ≠ 0``, no actuator
+    lag) sees the force of the previous period, ``u_{k−1−n}``, so the register is one longer and
+    ``Dyu`` moves into ``Cy``. ``samples`` 0 returns ``dp`` unchanged.
+    """
+    if samples == 0:
+        return dp
+    if samples < 0:
+        raise DiscretizationError(f"delay: must be >= 0 samples, got {samples}")
+    n = dp.A.shape[0]
+    feed = bool(np.any(dp.Dyu != 0))
+    m = samples + int(feed)
+    a = np.zeros((n + m, n + m))
+    a[:n, :n] = dp.A
+    a[:n, n + samples - 1] = dp.Bu[:, 0]
+    for i in range(1, m):
+        a[n + i, n + i - 1] = 1.0
+    bu = np.zeros((n + m, 1))
+    bu[n, 0] = 1.0
+    cy = np.hstack([dp.Cy, np.zeros((dp.Cy.shape[0], m))])
+    if feed:
+        cy[:, n + m - 1] = dp.Dyu[:, 0]
+    # the force row of z is the command (Dzu); the rows that saw the applied force see r_n
+    force_row = np.zeros_like(dp.Dzu)
+    force_row[-1] = dp.Dzu[-1]
+    cz = np.hstack([dp.Cz, np.zeros((dp.Cz.shape[0], m))])
+    cz[:, n + samples - 1] = (dp.Dzu - force_row)[:, 0]
+    return DiscretePlant(a, bu, np.vstack([dp.Bw, np.zeros((m, dp.Bw.shape[1]))]), cy,
+                         np.zeros_like(dp.Dyu), dp.Dyw, cz, force_row, dp.dt)

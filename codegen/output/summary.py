@@ -84,6 +84,91 @@ def summary(result: Result) -> dict:
     }
 
 
+def robustness_json(result: Result) -> dict:
+    """build/codegen/robustness.json: every design (and passive) on every car of the box."""
+    d = result.design
+    v = d.vehicle
+    out: dict = {
+        "vehicle_sha256": v.sha256,
+        "method": "codegen.analysis.robustness (docs/design.md, Robustness)",
+        "requirements": {"disk_margin": v.requirements.disk_margin,
+                         "extra_delay_samples": v.requirements.extra_delay_samples,
+                         "static_stiffness": v.requirements.static_stiffness},
+        "actuator": {"bandwidth_hz": v.actuator.bandwidth_hz,
+                     "delay_samples": v.actuator.delay_samples},
+        "price_of_robustness": d.checks.get("price_of_robustness"),
+        "designs": {},
+    }
+    for name, check in d.robustness.items():
+        rows = [r.to_json() for r in check.cars]
+        worst = _worst(rows)
+        out["designs"][name] = {"meets_every_requirement": check.reason is None,
+                                "first_failure": check.reason, "worst": worst,
+                                "cars": rows}
+    return out
+
+
+def _worst(rows: list[dict]) -> dict:
+    """Worst value of every figure over the cars (max ratios and radius, min margins)."""
+    def pick(key, fn, sub=None):
+        vals = [(r[key][sub] if sub else r[key], r["car"]) for r in rows
+                if key in r and (sub is None or sub in r[key])]
+        if not vals:
+            return None
+        value, car = fn(vals, key=lambda t: t[0])
+        return {"value": value, "car": car}
+    out = {"spectral_radius": pick("spectral_radius", max),
+           "rms_body_acc_vs_passive": pick("rms_body_acc_vs_passive", max),
+           "disk_margin": pick("disk_margin", min),
+           "delay_margin_samples": pick("delay_margin_samples", min),
+           "static_sag_vs_passive": pick("static_sag_vs_passive", max)}
+    for q in ("rms:stroke_m", "rms:tire_load_N", "rms:force_N", "bump:stroke_m",
+              "bump:tire_load_N", "bump:force_N"):
+        out[q] = pick("limit_ratios", max, q)
+    return out
+
+
+def robustness_table(doc: dict) -> str:
+    """The robustness summary: per design the worst car of each figure, then C1 per vertex."""
+    lines = ["robustness (every car of the box: sampled loop with actuator and delay; "
+             "ratios to limits, 3 sigma)"]
+    head = (f"  {'design':<8}{'ok':>4}{'max|λ|':>10}{'acc/pas':>8}{'3σ str':>7}{'3σ load':>8}"
+            f"{'3σ F':>6}{'bump':>6}{'disk':>6}{'delay':>6}{'sag/pas':>8}")
+    lines.append(head)
+
+    def f(x, fmt):
+        return "" if x is None else format(x["value"], fmt)
+    for name, dd in doc["designs"].items():
+        w = dd["worst"]
+        bump = max((w[k]["value"] for k in ("bump:stroke_m", "bump:tire_load_N",
+                                             "bump:force_N") if w.get(k)), default=None)
+        lines.append(f"  {name:<8}{'yes' if dd['meets_every_requirement'] else 'NO':>4}"
+                     f"{f(w['spectral_radius'], '.6f'):>10}"
+                     f"{f(w['rms_body_acc_vs_passive'], '.3f'):>8}"
+                     f"{f(w['rms:stroke_m'], '.2f'):>7}{f(w['rms:tire_load_N'], '.2f'):>8}"
+                     f"{f(w['rms:force_N'], '.2f'):>6}"
+                     f"{'' if bump is None else format(bump, '.2f'):>6}"
+                     f"{f(w['disk_margin'], '.3f'):>6}{f(w['delay_margin_samples'], 'd'):>6}"
+                     f"{f(w['static_sag_vs_passive'], '.3f'):>8}")
+        if dd["first_failure"]:
+            lines.append(f"  {'':<8}fails: {dd['first_failure']}")
+    lines.append("  c1 per car: max|λ|, RMS acc (m/s²) and vs passive, 3σ stroke/load/force "
+                 "ratios, disk margin, delay margin (samples), sag (mm) vs passive")
+    for r in doc["designs"]["c1"]["cars"]:
+        lr = r.get("limit_ratios", {})
+        sag = (f"{1e3 * r['static_sag_m']:7.1f} ({1e3 * r['passive_sag_m']:.1f})"
+               if "static_sag_m" in r else "")
+        acc = (f"{r['rms']['body_acc_m_s2']:7.3f} {r['rms_body_acc_vs_passive']:6.3f}"
+               if "rms" in r else "")
+        lines.append(f"  {r['car']:<42}{r['spectral_radius']:>10.6f} {acc}"
+                     + "".join(f"{lr[k]:6.2f}" for k in ("rms:stroke_m", "rms:tire_load_N",
+                                                           "rms:force_N") if k in lr)
+                     + (f"{r['disk_margin']:7.3f}" if "disk_margin" in r else "")
+                     + (f"{r['delay_margin_samples']:4d}" if "delay_margin_samples" in r
+                        else "") + f" {sag}")
+    return "\n".join(lines)
+
+
 def table(s: dict) -> str:
     """The summary as a plain-text table for the terminal."""
     lines = [f"vehicle {s['vehicle']}  firmware controller {s['firmware_controller']} "

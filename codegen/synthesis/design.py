@@ -9,7 +9,6 @@ reports the linear closed-loop figures of passive, C1, C2 and LQG. See docs/desi
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from codegen.analysis.closed_loop import (
     passive_controller,
     spectral_abscissa,
 )
+from codegen.analysis.robustness import Box, BoxCheck, design_plant
 from codegen.inputs.vehicle import Vehicle
 from codegen.model.observer import ObserverController
 from codegen.model.quarter_car import Plant, quarter_car
@@ -41,7 +41,7 @@ from codegen.synthesis.hinf import (
 )
 from codegen.synthesis.lqg import lqg_bound
 from codegen.synthesis.weight_search import SearchResult, SearchSettings, search
-from codegen.synthesis.weights import StateSpaceFilter, weighted_plant
+from codegen.synthesis.weights import StateSpaceFilter, weighted_plant, with_body_load
 
 __all__ = ["DesignResult", "ObserverController", "design_all"]
 
@@ -64,6 +64,8 @@ class DesignResult:
     linear_metrics: dict[str, dict]                # "passive", "c1", "c2", "lqg": rms & bump peaks
     searches: dict[str, dict]                      # per design: chosen weights, γ, active limit
     checks: dict[str, object]                      # SLICOT, closed-loop norm, paper K, ...
+    sampled_plant: dz.DiscretePlant                # the car as the firmware sees it (delay)
+    robustness: dict[str, BoxCheck]                # every design (and passive) on the box
 
     def summary(self) -> dict:
         """JSON-able summary for build/codegen/summary.json."""
@@ -92,6 +94,7 @@ def _scenarios(vehicle: Vehicle) -> Scenarios:
 
 def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceFilter | None,
                       name: str, description: str):
+    """``plant`` is the synthesis plant (design plant with the body load, ``with_body_load``)."""
     """synthesise(weights, backoff) for the central H∞ controller at γ = (1 + backoff) γ_opt
     (backoff None: γ = ∞, the H2/LQG controller). γ_opt is cached per weight set."""
     gammas: dict[tuple, float] = {}
@@ -113,6 +116,11 @@ def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceF
     return synthesise
 
 
+def quarter_car_plant(vehicle: Vehicle) -> Plant:
+    """The bare quarter car at the design road (no actuator, no delay)."""
+    return quarter_car(vehicle, vehicle.design_class, vehicle.design_speed)
+
+
 def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
     """Does the paper's printed state feedback K stabilise the model with u = −Kx or u = +Kx?
     Where it does: the random-road RMS (SI) of that full-state feedback (no sensor noise)."""
@@ -126,56 +134,6 @@ def paper_gain_check(plant: Plant, vehicle: Vehicle) -> dict:
             out[label]["rms"] = dict(zip(QUANTITIES, map(float, rms * output_scales(vehicle)),
                                          strict=True))
     return out
-
-
-STROKE_SCALE_STEP = 0.8        # _tighten_stroke_for_margin scans the stroke-limit factor down
-STROKE_SCALE_MIN = 0.02         # by this ratio, gives up below this factor
-STROKE_SCALE_TOL = 0.005        # and bisects the factor to this resolution
-
-
-def _tighten_stroke_for_margin(plant: Plant, rms_multiple: float, description: str,
-                               progress: Callable[[str], None], check) -> tuple | None:
-    """The LQG bound with its random-road stroke limit scaled by the loosest factor s (to
-    ``STROKE_SCALE_TOL``) whose optimum passes ``check``: scan s down from 1 by
-    ``STROKE_SCALE_STEP`` until it passes, then bisect against the last refused factor. Each
-    trial is the exact Lagrange-dual optimum of the tightened problem.
-
-    The unconstrained bound loses its margin at DC: with a loose stroke limit the optimum cancels
-    nearly all of the spring's static stiffness (1 + G(0) ≈ 0.02), and a little more actuator
-    gain makes the static stiffness negative. A tighter stroke limit is what keeps it positive.
-    ``check(bound) -> (SampledCheck, Assessment)``; returns (bound, s, SampledCheck, Assessment)
-    or None when no s ≥ ``STROKE_SCALE_MIN`` passes.
-    """
-    def trial(scale: float):
-        try:
-            b = lqg_bound(plant, rms_multiple, description, lambda _m: None, (scale, 1.0, 1.0))
-        except SynthesisError:
-            return None
-        sampled, a = check(b)
-        ok = sampled.reason is None and a.worst[1] <= 1.0
-        progress(f"  lqg stroke limit x {scale:.4f}: rms {b.rms_body_acc:.4f}, "
-                 + (f"vector margin {sampled.vector_margin:.3f}"
-                    if sampled.vector_margin is not None else sampled.reason or "")
-                 + f", {a.worst[0]} at {a.worst[1]:.3f} -> {'ok' if ok else 'refused'}")
-        return (b, scale, sampled, a) if ok else False
-
-    failed, scale = 1.0, STROKE_SCALE_STEP
-    while True:
-        found = trial(scale)
-        if found:
-            break
-        if found is None or scale * STROKE_SCALE_STEP < STROKE_SCALE_MIN:
-            return None
-        failed, scale = scale, scale * STROKE_SCALE_STEP
-    passed = scale
-    while failed - passed > STROKE_SCALE_TOL:
-        mid = 0.5 * (failed + passed)
-        result = trial(mid)
-        if result:
-            found, passed = result, mid
-        else:
-            failed = mid
-    return found
 
 
 def _fastest_pole_hz(ctrl: ObserverController) -> float:
@@ -207,7 +165,10 @@ def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> Des
 
 def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResult:
     d = vehicle.design
-    plant = quarter_car(vehicle, vehicle.design_class, vehicle.design_speed)
+    # The car with its actuator lag and delay (Padé) at the design road: what every design is
+    # synthesised on (with the body load) and assessed with; codegen.analysis.robustness.
+    plant = design_plant(vehicle)
+    synthesis_plant = with_body_load(plant, vehicle.ms, vehicle.g)
     scenarios = _scenarios(vehicle)
     settings = SearchSettings(weight_min=d["weight_min"], weight_max=d["weight_max"],
                               min_step_decades=d["search_min_step_decades"],
@@ -215,102 +176,72 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
     backoffs = tuple(d["gamma_backoffs"])
     rel_tol = d["gamma_rel_tol"]
     wk = comfort_weight()
+    cars = Box(vehicle, scenarios)
+    progress(f"robustness: {len(cars.cars)} cars (nominal, vertices, interior points), "
+             f"actuator {vehicle.actuator.bandwidth_hz:g} Hz, delay "
+             f"{int(vehicle.actuator.delay_samples)} + {cars.extra} samples")
 
     def assess_on_plant(ctrl: ObserverController, with_bump: bool):
         return assess(plant, ctrl, vehicle, scenarios, with_bump)
 
-    # Every design must work at the firmware rate: the back end's own discretisation and sampled
-    # loop (codegen.analysis.discretize), max|λ| ≤ SAMPLED_RADIUS_MAX and vector margin ≥
-    # VECTOR_MARGIN_MIN.
-    sampled_plant = dz.plant_zoh(plant, vehicle.dt)
+    # The cheap test on every candidate: the nominal sampled loop with the exact delay. The full
+    # test on every candidate that could become the design: every check on every car of the box.
+    sampled_plant = cars.cars[0].sampled[0]
 
     def implementable(ctrl: ObserverController, full: bool) -> tuple[str | None, dict]:
-        check = dz.sampled_loop_check(sampled_plant, ctrl, with_margin=full)
+        if full:
+            check = cars.check(ctrl)
+            return check.reason, check.info()
+        check = dz.sampled_loop_check(sampled_plant, ctrl, with_margin=False)
         return check.reason, check.info()
 
-    lqg_description = ("H2/LQG output feedback on the same sensors and noise: the best RMS body "
-                       "acceleration of any linear controller under the random-road limits")
-    progress("design lqg: Lagrange-dual bound on the random-road limits")
+    progress("lqg bound: Lagrange dual on the random-road limits, nominal car (not robust)")
     try:
-        bound = lqg_bound(plant, scenarios.rms_multiple, lqg_description, progress)
-    except SynthesisError as exc:     # the LQG design then falls back to the weight search
+        bound = lqg_bound(plant, scenarios.rms_multiple, "LQG bound", progress)
+    except SynthesisError as exc:
         bound, bound_failure = None, str(exc)
         progress(f"  {exc}")
-    lqg, stroke_scale = bound, 1.0
-    if bound is not None:
-        lqg_check = assess_on_plant(bound.controller, True)
-        lqg_sampled = bound_sampled = dz.sampled_loop_check(sampled_plant, bound.controller)
-    if bound is not None and bound_sampled.reason and lqg_check.worst[1] <= 1.0:
-        progress(f"  lqg bound is not implementable: {bound_sampled.reason}; tightening its "
-                 "stroke limit until the sampled loop has the margin")
-        tightened = _tighten_stroke_for_margin(
-            plant, scenarios.rms_multiple, lqg_description, progress,
-            lambda b: (dz.sampled_loop_check(sampled_plant, b.controller),
-                       assess_on_plant(b.controller, True)))
-        if tightened is not None:
-            lqg, stroke_scale, lqg_sampled, lqg_check = tightened
     specs = {
         "c1": (backoffs, None, "H-infinity output feedback on [zs-zu, body acc], central "
-                               "controller (DGKF), z2 weights chosen for the limits"),
+                               "controller (DGKF), z2 weights chosen for the limits on every car "
+                               "of the uncertainty box"),
         "c2": (backoffs, wk, "frequency-weighted H-infinity (ISO 2631-1 Wk on body acc), "
-                             "z2 weights chosen for the limits"),
+                             "z2 weights chosen for the limits on every car of the box"),
+        "lqg": (None, None, "H2/LQG output feedback on the same sensors and noise, z2 weights "
+                            "searched for the limits on every car of the box"),
     }
-    if bound is None:
-        bound_json: dict = {"failed": bound_failure}
-    else:
-        bound_json = {"weights": bound.weights, "multipliers": bound.multipliers,
-                      "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
-                      "iterations": bound.iterations, **bound_sampled.info()}
-    if bound is None or lqg_check.worst[1] > 1.0 or lqg_sampled.reason:
-        why = ("failed" if bound is None else
-               f"breaks {lqg_check.worst[0]} ({lqg_check.worst[1]:.3f})"
-               if lqg_check.worst[1] > 1.0 else f"is not implementable: {lqg_sampled.reason}")
-        bound_json["not_used_because"] = why
-        progress(f"  lqg bound {why}: searching LQG weights for every limit instead")
-        specs["lqg"] = (None, None, "H2/LQG output feedback on the same sensors and noise, z2 "
-                        "weights searched for every limit and the sampled-loop margin (the "
-                        "Lagrange-dual bound " + why + ")")
-    elif stroke_scale < 1.0:
-        lqg = dataclasses.replace(lqg, controller=dataclasses.replace(
-            lqg.controller, description=lqg_description + f" with the stroke limit tightened "
-            f"to {stroke_scale:.4f} x so that the sampled loop has its actuator margin"))
     results: dict[str, SearchResult] = {}
     for name, (levels, filt, description) in specs.items():
         progress(f"design {name}: searching z2 weights"
                  + (" and gamma back-off" if levels else ""))
-        synth = _hinf_synthesiser(plant, rel_tol, filt, name, description)
+        synth = _hinf_synthesiser(synthesis_plant, rel_tol, filt, name, description)
         results[name] = search(name, synth, assess_on_plant, levels, settings, progress,
                                extra_starts=(bound.weights,) if bound else (),
                                implementable=implementable)
 
     controllers = {name: r.best.controller for name, r in results.items()}
     searches = {k: _search_json(r) for k, r in results.items()}
-    if "lqg" not in results:
-        controllers["lqg"] = lqg.controller
-        searches["lqg"] = {"method": "Lagrange dual (codegen.synthesis.lqg)"
-                                     + (", stroke limit tightened for the sampled-loop margin"
-                                        if stroke_scale < 1.0 else ""),
-                           "weights": lqg.weights, "backoff": None,
-                           "multipliers": lqg.multipliers, "duality_gap": lqg.duality_gap,
-                           "stroke_limit_scale": stroke_scale,
-                           "active_constraint": lqg_check.worst[0],
-                           "active_ratio": lqg_check.worst[1], "candidates": lqg.iterations,
-                           **lqg_sampled.info()}
-    searches["lqg"]["bound"] = bound_json
+    searches["lqg"]["bound"] = (
+        {"failed": bound_failure} if bound is None else
+        {"weights": bound.weights, "multipliers": bound.multipliers,
+         "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
+         "iterations": bound.iterations})
     c1 = results["c1"].best
-    gp_c1 = weighted_plant(plant, c1.weights)
+    gp_c1 = weighted_plant(synthesis_plant, c1.weights)
     checks: dict[str, object] = {
         "c1_weighted_closed_loop_norm": closed_loop_norm(
             gp_c1, c1.controller.A + c1.controller.Bu @ c1.controller.C, c1.controller.By,
             c1.controller.C),
-        "paper_gain": paper_gain_check(plant, vehicle),
+        "paper_gain": paper_gain_check(quarter_car_plant(vehicle), vehicle),
         "controller_fastest_pole_hz": {k: _fastest_pole_hz(c) for k, c in controllers.items()},
         "controller_spectral_abscissa": {k: c.spectral_abscissa()
                                          for k, c in controllers.items()},
         "c2_weight": {"name": wk.name, **WK_PARAMETERS},
         "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc if bound else None,
+        "price_of_robustness": {k: _price(r) for k, r in results.items()},
         "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
-                                 "vector_margin_min": dz.VECTOR_MARGIN_MIN,
+                                 "disk_margin_min": cars.disk_margin_min,
+                                 "extra_delay_samples": cars.extra,
                                  "sample_rate_hz": 1.0 / vehicle.dt},
     }
     if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):
@@ -326,6 +257,8 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         metrics[name] = a.to_json() | {"rms_wk_body_acc_m_s2": comfort,
                                        "worst_constraint": a.worst[0],
                                        "worst_ratio": a.worst[1]}
+    progress("robustness report: every design on every car")
+    robustness = {name: cars.check(ctrl, report=True) for name, ctrl in all_ctrls.items()}
     weights = dict(c1.weights) | {"backoff": c1.backoff}
     table = [c.row() | {"design": name} for name, r in results.items() for c in r.table]
     result = DesignResult(
@@ -333,9 +266,23 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         gamma_opt=c1.info["gamma_opt"], gamma_used=c1.info["gamma"],
         slycot_gamma_opt=slycot_gamma, weights=weights, search_table=table,
         linear_metrics=metrics, searches=searches,
-        checks=checks)
+        checks=checks, sampled_plant=sampled_plant, robustness=robustness)
     progress(format_table(result))
     return result
+
+
+def _price(result: SearchResult) -> dict:
+    """RMS body acceleration of the chosen design over the best candidate of the same search
+    that met every nominal requirement but was refused on the box (the non-robust design)."""
+    nominal_only = [c for c in result.table if c.verdict.startswith("rejected: ")
+                    and c.info.get("box_refused_by") and c.info.get("nominal_feasible")]
+    best = min(nominal_only, key=lambda c: (c.objective, c.index), default=None)
+    if best is None:
+        return {"non_robust": None}
+    return {"non_robust_index": best.index, "non_robust_weights": best.weights,
+            "non_robust_backoff": best.backoff, "non_robust_rms_body_acc_m_s2": best.objective,
+            "refused_by": best.verdict[len("rejected: "):],
+            "robust_over_non_robust": result.best.objective / best.objective}
 
 
 def format_table(result: DesignResult) -> str:

@@ -149,15 +149,19 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
             if incumbent is not None and cand.objective >= incumbent.objective:
                 cand.verdict = (f"not kept: RMS {cand.objective:.4f} >= incumbent #"
                                 f"{incumbent.index} {incumbent.objective:.4f}")
-            elif implementable is not None and (refusal := _implementable(
-                    implementable, cand, True)):
-                cand.verdict = f"rejected: {refusal}"
             else:
                 cand.assessment = assess(cand.controller, True)
                 worst, ratio = cand.assessment.worst
-                cand.feasible = ratio <= 1.0
-                cand.verdict = (f"feasible (tightest {worst} at {ratio:.3f} x limit)"
-                                if cand.feasible else f"rejected: {worst} at {ratio:.3f} x limit")
+                if ratio > 1.0:
+                    cand.verdict = f"rejected: {worst} at {ratio:.3f} x limit"
+                elif implementable is not None and (refusal := _implementable(
+                        implementable, cand, True)):
+                    cand.info["nominal_feasible"] = 1
+                    cand.verdict = f"rejected: {refusal}"
+                else:
+                    cand.info["nominal_feasible"] = 1
+                    cand.feasible = True
+                    cand.verdict = f"feasible (tightest {worst} at {ratio:.3f} x limit)"
         if fresh:
             progress(f"  {name} #{cand.index:3d} "
                      + " ".join(f"{k}={v:8.3g}" for k, v in cand.weights.items())
@@ -190,17 +194,19 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
             for point in itertools.product(START_DECADES, repeat=3)]
     feasible = sorted((c for c in grid if c.feasible), key=lambda c: (c.objective, c.index))
     if not feasible:
-        refused = [c for c in grid if c.verdict.startswith("rejected: sampled")]
+        refused = [c for c in grid if c.verdict.startswith("rejected: sampled")
+                   or c.info.get("nominal_feasible")]
         least = min((c for c in grid if c.assessment and c not in refused),
                     key=lambda c: c.assessment.worst[1], default=None)
         detail = (f"; least violated: {least.assessment.worst[0]} at "
                   f"{least.assessment.worst[1]:.3f} x limit with weights {least.weights}"
                   if least else "")
         if refused:
-            detail += (f"; {len(refused)} not implementable at the firmware rate, e.g. "
-                       f"{refused[0].weights}: {refused[0].verdict[len('rejected: '):]}")
-        raise SynthesisError(f"{name}: no weight choice on the start grid meets every limit"
-                             f"{detail}")
+            boxed = [c for c in refused if c.info.get("nominal_feasible")] or refused
+            detail += (f"; {len(refused)} refused by a requirement or at the firmware rate, "
+                       f"e.g. {boxed[0].weights}: {boxed[0].verdict[len('rejected: '):]}")
+        raise SynthesisError(f"{name}: no weight choice on the start grid meets every limit and "
+                             f"requirement{detail}")
     # Starts: the given extra points (design_all passes the LQG bound's weights, at the largest
     # back-off, where the H∞ central controller comes closest to it), the best feasible grid
     # point, then the best feasible grid point more than a decade from every point the searches

@@ -11,6 +11,7 @@ With z2 weights ``ρ = (ρ_s, ρ_t, ρ_f)`` the performance output is
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,3 +74,37 @@ def weighted_plant(plant: Plant, weights: dict[str, float],
     D12 = np.vstack([f.D @ acc_u, Dz2])
     C2 = np.hstack([plant.Cy, np.zeros((plant.Cy.shape[0], nf))])
     return GeneralisedPlant(A=A, B1=B1, B2=B2, C1=C1, C2=C2, D12=D12, D21=plant.Dyw)
+
+
+# The slow body load every design is synthesised against (module of with_body_load): a 0.1 g
+# body force (braking, cornering, payload shift) below 0.5 Hz.
+BODY_LOAD_G = 0.1
+BODY_LOAD_HZ = 0.5
+
+
+def with_body_load(plant: Plant, ms: float, g: float, fraction: float = BODY_LOAD_G,
+                   corner_hz: float = BODY_LOAD_HZ) -> Plant:
+    """The plant with a slow external body force as one more disturbance (synthesis only).
+
+    ``ẋL = −ωL xL + wL``, ``F = F_L ωL xL`` (DC gain F_L = fraction · ms g), F on the body::
+
+        z̈s += F / ms   (state row 1, the accelerometer and the body-acceleration output)
+
+    The road alone never asks for static stiffness (it moves the whole car at DC), so an
+    RMS-optimal design cancels the spring. Through the stroke weight this load makes a soft
+    suspension at low frequency costly: the H∞ bound holds at every frequency, so at DC the
+    stiffness the loop keeps is at least ``ρ_s F_L / (Smax γ)``.
+    """
+    n, omega = plant.nx, 2 * np.pi * corner_hz
+    gain = fraction * ms * g * omega / ms
+    A = np.block([[plant.A, np.zeros((n, 1))], [np.zeros((1, n)), np.array([[-omega]])]])
+    A[1, n] = gain
+    Bw = np.block([[plant.Bw, np.zeros((n, 1))], [np.zeros((1, plant.Bw.shape[1])),
+                                                  np.ones((1, 1))]])
+    Bu = np.vstack([plant.Bu, [[0.0]]])
+    Cy = np.hstack([plant.Cy, np.zeros((plant.Cy.shape[0], 1))])
+    Cy[1, n] = gain
+    Cz = np.hstack([plant.Cz, np.zeros((plant.Cz.shape[0], 1))])
+    Cz[0, n] = gain
+    Dyw = np.hstack([plant.Dyw, np.zeros((plant.Dyw.shape[0], 1))])
+    return dataclasses.replace(plant, A=A, Bw=Bw, Bu=Bu, Cy=Cy, Dyw=Dyw, Cz=Cz)

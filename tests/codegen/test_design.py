@@ -16,7 +16,7 @@ from threadpoolctl import threadpool_limits
 from codegen.analysis.closed_loop import Assessment, Scenarios, assess
 from codegen.model.observer import ObserverController as CanonicalObserverController
 from codegen.model.quarter_car import bump_profile
-from codegen.synthesis.design import PAPER_GAIN, ObserverController
+from codegen.synthesis.design import PAPER_GAIN, ObserverController, quarter_car_plant
 from codegen.synthesis.hinf import SynthesisError, central_controller
 from codegen.synthesis.lqg import lqg_bound
 from codegen.synthesis.weight_search import SearchSettings, search
@@ -50,8 +50,10 @@ def test_interface(paper_design):
         assert ctrl.C.shape == (1, ctrl.nx) and ctrl.Dy.shape == (1, 2)
         assert ctrl.spectral_abscissa() < 0, name          # Hurwitz: bounded fixed-point states
         assert np.all(ctrl.Dy == 0)
-    assert d.controllers["c1"].nx == 5 and d.controllers["lqg"].nx == 5
-    assert d.controllers["c2"].nx == 9                   # + the 4 states of the ISO 2631 weight
+    # car 5 + actuator lag 1 + Padé delay 1 + body load 1 (docs/design.md, Robustness)
+    assert d.plant.nx == 7
+    assert d.controllers["c1"].nx == 8 and d.controllers["lqg"].nx == 8
+    assert d.controllers["c2"].nx == 12                  # + the 4 states of the ISO 2631 weight
     assert d.plant.road_class == "B" and d.plant.speed == 30.0
 
 
@@ -77,11 +79,11 @@ def test_every_limit_holds_in_an_independent_closed_loop(paper_design, name):
     assert peaks[3] == pytest.approx(d.linear_metrics[name]["bump_peak"]["force_N"], rel=5e-3)
 
 
-def test_lqg_is_the_lowest_and_every_active_design_beats_passive(paper_design):
+def test_the_bound_is_the_lowest_and_every_active_design_beats_passive(paper_design):
     rms = paper_design.summary()["rms_body_acc_m_s2"]
-    assert rms["lqg"] <= min(rms["c1"], rms["c2"]) + 1e-9
-    # the Lagrange-dual bound (no margin requirement) is below every design
-    assert paper_design.checks["lqg_bound_rms_body_acc_m_s2"] <= rms["lqg"] + 1e-12
+    # the Lagrange-dual bound (nominal car only, no robustness requirement) is below every design
+    bound = paper_design.checks["lqg_bound_rms_body_acc_m_s2"]
+    assert bound <= min(rms["c1"], rms["c2"], rms["lqg"]) + 1e-12
     assert max(rms["c1"], rms["c2"], rms["lqg"]) < rms["passive"]
 
 
@@ -120,7 +122,8 @@ def test_gamma_cross_checks(paper_design):
 def test_paper_gain_check(paper_design):
     check = paper_design.checks["paper_gain"]
     assert check["u=-Kx"]["stable"] and not check["u=+Kx"]["stable"]
-    A = paper_design.plant.A - paper_design.plant.Bu @ PAPER_GAIN
+    car = quarter_car_plant(paper_design.vehicle)
+    A = car.A - car.Bu @ PAPER_GAIN
     assert np.max(np.linalg.eigvals(A).real) == pytest.approx(check["u=-Kx"]["max_real_pole"])
     # stable, but worse than passive on the design road (docs/design.md, "Where the paper differs")
     rms = check["u=-Kx"]["rms"]

@@ -40,8 +40,11 @@ def _single_thread_blas():
 
 
 def make_vehicle(tmp_path: Path, name: str, **values: float) -> Path:
-    """The paper vehicle file with some [vehicle] values replaced."""
-    text = DEFAULT_VEHICLE.read_text()
+    """The paper vehicle file with some [vehicle] values replaced, the nominal car only (no
+    [uncertainty]: the paper's payload range is not this car's; tests/codegen/test_robust_design.py
+    covers the box)."""
+    text = re.sub(r"^\[uncertainty\]\n(?:[^\[\n].*\n|\n)*", "", DEFAULT_VEHICLE.read_text(),
+                  flags=re.MULTILINE)
     for key, value in values.items():
         text, count = re.subn(rf"^{key} = [0-9.]+", f"{key} = {float(value)!r}", text,
                               flags=re.MULTILINE)
@@ -76,7 +79,7 @@ def test_heavy_vehicle_designs_through_the_cli(tmp_path, capsys):
                                                          "unstable")]
     assert unstable and all(r["sampled_max_abs_lambda"] > 1 for r in unstable)
     chosen = [r for r in c2 if r["verdict"].startswith("CHOSEN")]
-    assert len(chosen) == 1 and chosen[0]["sampled_vector_margin"] >= dz.VECTOR_MARGIN_MIN
+    assert len(chosen) == 1 and chosen[0]["box_disk_margin"] >= 0.5
 
 
 @pytest.mark.parametrize("values", [
@@ -104,21 +107,6 @@ def test_paper_design_is_implementable_with_margin(paper_result):
                  lp.margins.vector} for n, lp in paper_result.loops.items()}
     assert_implementable(loops)
     assert paper_result.quantized_loop.margins.vector >= dz.VECTOR_MARGIN_MIN
-
-
-def test_lqg_keeps_the_bound_and_delivers_a_robust_neighbour(paper_design):
-    """The Lagrange-dual bound (every linear controller under the random-road limits) stays
-    reported; the LQG delivered is the dual optimum with the stroke limit tightened just enough
-    for the sampled-loop margin, within 1 % of the bound."""
-    lqg = paper_design.searches["lqg"]
-    bound = lqg["bound"]
-    assert bound["sampled_vector_margin"] < dz.VECTOR_MARGIN_MIN      # the fragile bound
-    assert 0 < lqg["stroke_limit_scale"] < 1
-    assert lqg["sampled_vector_margin"] >= dz.VECTOR_MARGIN_MIN
-    rms = paper_design.summary()["rms_body_acc_m_s2"]
-    assert bound["rms_body_acc_m_s2"] == paper_design.checks["lqg_bound_rms_body_acc_m_s2"]
-    assert bound["rms_body_acc_m_s2"] <= min(rms["c1"], rms["c2"], rms["lqg"]) + 1e-9
-    assert rms["lqg"] <= 1.01 * bound["rms_body_acc_m_s2"]
 
 
 def test_search_never_chooses_a_refused_candidate(paper_design):

@@ -1,0 +1,281 @@
+"""Every design check on every car of the uncertainty box, with the actuator and the delay.
+
+For each car of ``codegen.model.variants.box`` (nominal, every vertex, the seeded interior points)
+a controller must pass, in this order (the first failure is the reason it is refused):
+
+1. **stable** — the sampled loop at the firmware rate (exact ZOH car with its actuator lag, the
+   exact transport delay of ``delay_samples`` whole samples, the controller as the firmware runs
+   it) has ``max|λ| ≤ SAMPLED_RADIUS_MAX``;
+2. **delay margin** — the same loop with 1 … ``extra_delay_samples`` more samples of delay is
+   still stable;
+3. **random road** — ``rms_multiple · RMS ≤ limit`` for stroke, dynamic tyre load (that car's own
+   static load) and force, from the stationary covariance of the continuous loop (car, actuator
+   lag, Padé delay, the continuous controller; ``codegen.analysis.closed_loop.assess``);
+4. **disk margin** — ``min_ω |1 + L(e^{jωT})| ≥ disk_margin``, the sampled loop broken at the
+   commanded force (delay and actuator inside L);
+5. **static stiffness** — under a payload Δm = ms − ms_nominal the sag ``Δm g / (ks − k0)``,
+   with ``k0`` the controller's DC gain from deflection to force, is no worse than the passive
+   ``Δm g / ks`` (``k0 ≤ 0``);
+6. **bump** — the Eq. 30 bump peaks within the same limits.
+
+Only the sampled loop has the exact delay, so stability and the margins are judged on it; the
+RMS and the bump come from the continuous loop so that they stay comparable with the design's
+own figures (the Padé delay is within 0.2° of e^{−sτ} below the 20 Hz actuator bandwidth).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from codegen.analysis import discretize as dz
+from codegen.analysis.closed_loop import (
+    LIMITED,
+    Assessment,
+    Scenarios,
+    assess,
+    bump_peaks_many,
+    limits,
+    passive_controller,
+)
+from codegen.inputs.vehicle import Vehicle
+from codegen.model.actuator import actuated_plant, with_actuator_lag
+from codegen.model.quarter_car import Plant, quarter_car
+from codegen.model.variants import Variant, box
+
+# The requirement names used in every message and report, in the order they are checked.
+REQUIREMENTS = ("stable", "delay_margin", "random_road", "disk_margin", "static_stiffness",
+                "bump")
+MARGIN_POINTS = 400          # frequency grid of the disk margin (then refined around its minimum)
+DELAY_SCAN_MAX = 40          # delay margins are reported up to this many extra samples
+STATIC_TOL = 1e-6            # sag ratio above 1 + this breaks the "passive" static stiffness
+
+
+def design_plant(vehicle: Vehicle) -> Plant:
+    """The continuous plant every design is synthesised on and assessed with: the car at the
+    design road, its actuator lag and its delay (Padé)."""
+    act = vehicle.actuator
+    return actuated_plant(quarter_car(vehicle, vehicle.design_class, vehicle.design_speed),
+                          act.bandwidth_hz, int(act.delay_samples), vehicle.dt)
+
+
+def sampled_plant(vehicle: Vehicle, extra_delay: int = 0) -> dz.DiscretePlant:
+    """The sampled car as the firmware sees it: exact ZOH of car and actuator lag, then the exact
+    transport delay (``delay_samples + extra_delay`` whole samples)."""
+    act = vehicle.actuator
+    car = with_actuator_lag(quarter_car(vehicle, vehicle.design_class, vehicle.design_speed),
+                            act.bandwidth_hz)
+    return dz.with_sample_delay(dz.plant_zoh(car, vehicle.dt),
+                                int(act.delay_samples) + extra_delay)
+
+
+@dataclass(frozen=True)
+class Car:
+    """One car of the box with its plants and its passive figures."""
+
+    variant: Variant
+    vehicle: Vehicle
+    plant: Plant                          # continuous, design form
+    sampled: tuple[dz.DiscretePlant, ...]  # delay_samples + 0, 1, …, extra_delay_samples
+    passive: Assessment
+
+
+@dataclass
+class CarResult:
+    """A controller on one car: what was computed (None: not reached)."""
+
+    name: str
+    spectral_radius: float
+    delayed_radius: list[float]           # at 1 … extra_delay_samples extra samples
+    assessment: Assessment | None = None
+    disk_margin: float | None = None
+    disk_margin_freq_rad_s: float | None = None
+    static_sag_m: float | None = None
+    passive_sag_m: float | None = None
+    delay_margin_samples: int | None = None
+    passive_rms_body_acc: float | None = None
+
+    def to_json(self) -> dict:
+        """A row of robustness.json."""
+        out: dict = {"car": self.name, "spectral_radius": self.spectral_radius,
+                     "spectral_radius_with_extra_delay": self.delayed_radius}
+        if self.assessment is not None:
+            a = self.assessment
+            out |= {"rms": a.rms, "limit_ratios": a.ratios,
+                    "rms_body_acc_vs_passive": a.rms["body_acc_m_s2"] / self.passive_rms_body_acc}
+        for key in ("disk_margin", "disk_margin_freq_rad_s", "static_sag_m", "passive_sag_m",
+                    "delay_margin_samples"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        if self.static_sag_m is not None and self.passive_sag_m:
+            out["static_sag_vs_passive"] = self.static_sag_m / self.passive_sag_m
+        return out
+
+
+@dataclass(frozen=True)
+class BoxCheck:
+    """A controller on the box: the first requirement broken (None: all met) and per-car rows."""
+
+    reason: str | None
+    requirement: str | None
+    car: str | None
+    cars: list[CarResult]
+
+    def info(self) -> dict:
+        """Figures for a search-table row: the worst values over the cars checked."""
+        out: dict = {"box_cars_checked": len(self.cars)}
+        radii = [c.spectral_radius for c in self.cars]
+        if radii:
+            out["box_max_abs_lambda"] = max(radii)
+        margins = [c.disk_margin for c in self.cars if c.disk_margin is not None]
+        if margins:
+            out["box_disk_margin"] = min(margins)
+        if self.requirement:
+            out["box_refused_by"] = self.requirement
+        return out
+
+
+class Box:
+    """The box of cars of a vehicle file and the checks of the module docstring."""
+
+    def __init__(self, vehicle: Vehicle, scenarios: Scenarios) -> None:
+        self.vehicle, self.scenarios = vehicle, scenarios
+        req = vehicle.requirements
+        self.extra = int(req.extra_delay_samples)
+        self.disk_margin_min = float(req.disk_margin)
+        self.static_rule = req.static_stiffness
+        self.cars: list[Car] = []
+        for v in box(vehicle):
+            veh = v.vehicle(vehicle)
+            plant = design_plant(veh)
+            sampled = tuple(sampled_plant(veh, k) for k in range(self.extra + 1))
+            self.cars.append(Car(v, veh, plant, sampled,
+                                 assess(plant, passive_controller(), veh, scenarios, True)))
+        self.nominal_ms = vehicle.ms
+        self.order = list(range(len(self.cars)))   # check order: last failing car first
+        self.dyu = design_plant(vehicle).Dyu
+
+    def discrete(self, ctrl) -> dz.DiscreteController:
+        """The controller as the firmware runs it (one for every car; passive: u = 0)."""
+        if ctrl.nx == 0:
+            return dz.DiscreteController(ctrl.name, np.zeros((0, 0)), np.zeros((0, 2)),
+                                         np.zeros((1, 0)), np.asarray(ctrl.Dy, float),
+                                         np.zeros((0, 1)), self.vehicle.dt)
+        return dz.controller_to_firmware(ctrl, self.dyu, self.vehicle.dt)
+
+    def check(self, ctrl, report: bool = False) -> BoxCheck:
+        """Run the checks on every car; stop at the first failure unless ``report`` (then every
+        figure of every car is computed, and the delay margin scanned).
+
+        Each stage runs over the cars in the order of ``self.order``: the car that broke a
+        requirement last is tried first (most candidates of a search fail on the same car), so a
+        refusal usually costs one car. The result lists the cars in box order.
+        """
+        try:
+            dc = self.discrete(ctrl)
+        except dz.DiscretizationError as exc:
+            return BoxCheck(f"stable: controller not discretisable ({exc})", "stable", None, [])
+        rows: dict[int, CarResult] = {}
+        failures: list[tuple[str, int, str]] = []
+
+        def fail(req: str, i: int, text: str) -> bool:
+            """Record a failure; True when the check should stop here."""
+            failures.append((req, i, f"{req} on car '{self.cars[i].variant.name}': {text}"))
+            if i in self.order:
+                self.order.remove(i)
+            self.order.insert(0, i)
+            return not report
+
+        def stable(i: int) -> bool:
+            return rows[i].spectral_radius <= dz.SAMPLED_RADIUS_MAX
+
+        def done() -> BoxCheck:
+            ordered = [rows[i] for i in sorted(rows)]
+            if not failures:
+                return BoxCheck(None, None, None, ordered)
+            req, i, text = failures[0]
+            return BoxCheck(text, req, self.cars[i].variant.name, ordered)
+
+        order = list(self.order)
+        for i in order:
+            car = self.cars[i]
+            rho = dz.spectral_radius(dz.discrete_closed_loop(car.sampled[0], dc))
+            rows[i] = CarResult(car.variant.name, rho, [])
+            if not stable(i):
+                if fail("stable", i, f"sampled loop max|λ| {rho:.6f} > "
+                        f"{dz.SAMPLED_RADIUS_MAX:.6f}"):
+                    return done()
+                continue
+            rows[i].delayed_radius = [dz.spectral_radius(dz.discrete_closed_loop(dp, dc))
+                                      for dp in car.sampled[1:]]
+            bad = [k + 1 for k, r in enumerate(rows[i].delayed_radius) if not r < 1.0]
+            if bad and fail("delay_margin", i, f"unstable with {bad[0]} extra sample(s) of "
+                            f"delay (max|λ| {rows[i].delayed_radius[bad[0] - 1]:.6f}), "
+                            f"{self.extra} required"):
+                return done()
+        live = [i for i in order if stable(i)]
+        for i in live:
+            car = self.cars[i]
+            a = assess(car.plant, ctrl, car.vehicle, self.scenarios, False)
+            rows[i].assessment, rows[i].passive_rms_body_acc = a, car.passive.rms["body_acc_m_s2"]
+            worst, ratio = a.worst
+            if ratio > 1.0 and fail("random_road", i, f"{worst} at {ratio:.3f} x limit"):
+                return done()
+        for i in live:
+            m = dz.loop_margins(self.cars[i].sampled[0], dc, MARGIN_POINTS)
+            rows[i].disk_margin, rows[i].disk_margin_freq_rad_s = m.vector, m.freq_rad_s
+            if m.vector < self.disk_margin_min and fail(
+                    "disk_margin", i, f"min |1 + L| {m.vector:.3f} < {self.disk_margin_min:g} "
+                    f"(at {m.freq_rad_s:.3g} rad/s)"):
+                return done()
+        k0 = self.deflection_dc_gain(dc)
+        for i in order:
+            car, row = self.cars[i], rows[i]
+            payload = (car.variant.ms - self.nominal_ms) * car.vehicle.g
+            if payload == 0:
+                continue
+            net = car.variant.ks - k0
+            row.passive_sag_m = payload / car.variant.ks
+            row.static_sag_m = payload / net if net > 0 else math.inf
+            ratio = row.static_sag_m / row.passive_sag_m
+            if self.static_rule == "passive" and not ratio <= 1 + STATIC_TOL and fail(
+                    "static_stiffness", i, f"sag {row.static_sag_m * 1e3:.1f} mm under "
+                    f"{payload / car.vehicle.g:+.0f} kg, passive {row.passive_sag_m * 1e3:.1f} mm"
+                    f" (controller DC stiffness {-k0:.4g} N/m)"):
+                return done()
+        sc = self.scenarios
+        peaks = bump_peaks_many([self.cars[i].plant for i in live], ctrl,
+                                [self.cars[i].vehicle for i in live], sc.bump_height,
+                                sc.bump_length, sc.bump_speed, sc.bump_duration, sc.bump_step)
+        for i, bump in zip(live, peaks, strict=True):
+            a, lim = rows[i].assessment, limits(self.cars[i].vehicle)
+            ratios = {f"bump:{q}": bump[q] / lim[q] for q in LIMITED}
+            rows[i].assessment = Assessment(a.rms, bump, a.ratios | ratios)
+            worst = max(ratios, key=ratios.__getitem__)
+            if ratios[worst] > 1.0 and fail("bump", i, f"{worst} at {ratios[worst]:.3f} x limit"):
+                return done()
+        if report:
+            for i in live:
+                rows[i].delay_margin_samples = self.delay_margin(self.cars[i], dc)
+        return done()
+
+    @staticmethod
+    def deflection_dc_gain(dc: dz.DiscreteController) -> float:
+        """k0 = ∂u/∂(zs − zu) at DC of the unclamped firmware controller (N/m), the accelerometer
+        reading 0 (a body at rest): u = [C (I − A − E C)⁻¹ (B + E D) + D] y."""
+        if dc.nx == 0:
+            return float(dc.D[0, 0])
+        m = np.eye(dc.nx) - dc.A - dc.E @ dc.C
+        return float((dc.C @ np.linalg.solve(m, dc.B + dc.E @ dc.D) + dc.D)[0, 0])
+
+    def delay_margin(self, car: Car, dc: dz.DiscreteController) -> int:
+        """The largest n ≤ DELAY_SCAN_MAX such that every delay of delay_samples + 0 … n samples
+        gives a stable sampled loop on this car."""
+        for n in range(1, DELAY_SCAN_MAX + 1):
+            dp = (car.sampled[n] if n < len(car.sampled)
+                  else sampled_plant(car.vehicle, n))
+            if not dz.spectral_radius(dz.discrete_closed_loop(dp, dc)) < 1.0:
+                return n - 1
+        return DELAY_SCAN_MAX

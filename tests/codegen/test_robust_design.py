@@ -1,0 +1,143 @@
+"""The shipped controllers survive the car as it may be (docs/design.md, Robustness).
+
+The checks here do not use codegen.analysis: the car is written again from its two-mass
+equations in absolute coordinates, with the actuator lag, sampled by python-control and closed
+with the firmware-form controller of design.json through an exact z⁻ⁿ delay. Before the robust
+design, C1 was unstable with the spring rate 2 % low, sagged 24.9 m under 80 kg of payload and
+went unstable with 3 ms of extra delay.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import control
+import numpy as np
+import pytest
+
+from codegen import cli
+from codegen.inputs.vehicle import DEFAULT_VEHICLE
+from codegen.model.variants import box
+from codegen.output.summary import design_json
+
+DESIGNS = ("c1", "c2", "lqg")
+
+
+def _car(ms, mu, ks, cs, kt, bandwidth_hz):
+    """States [zs, żs, zu, żu, fa], inputs [u_applied_cmd, body force], outputs [zs − zu, z̈s]."""
+    wa = 2 * math.pi * bandwidth_hz
+    a = np.array([[0, 1, 0, 0, 0],
+                  [-ks / ms, -cs / ms, ks / ms, cs / ms, 1 / ms],
+                  [0, 0, 0, 1, 0],
+                  [ks / mu, cs / mu, -(ks + kt) / mu, -cs / mu, -1 / mu],
+                  [0, 0, 0, 0, -wa]])
+    b = np.array([[0, 0], [0, 1 / ms], [0, 0], [0, 0], [wa, 0]])
+    c = np.array([[1, 0, -1, 0, 0], a[1]])
+    d = np.array([[0, 0], [0, 1 / ms]])
+    return control.ss(a, b, c, d)
+
+
+def _loop(doc, name, vehicle, ms=None, spring=1.0, delay=None):
+    """Sampled closed loop (body force → deflection) with the design.json controller."""
+    dt = doc["dt_s"]
+    act = vehicle.actuator
+    car = _car(ms or vehicle.ms, vehicle.mu, vehicle.ks * spring, vehicle.cs, vehicle.kt,
+               act.bandwidth_hz)
+    car_d = control.c2d(car, dt, "zoh")
+    n = int(act.delay_samples) if delay is None else delay
+    k = doc["controllers"][name]
+    A, B, C, D, E = (np.array(k[x], float) for x in "ABCDE")
+    # x⁺ = A x + B y + E u with u = C x + D y: the firmware's loop through the applied force
+    ctrl = control.ss(A + E @ C, B + E @ D, C, D, dt)
+    delay_line = control.ss(np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1),
+                            np.zeros((1, 1)), dt) if n else control.ss([], [], [], [[1]], dt)
+    plant = car_d * control.append(delay_line, control.ss([], [], [], [[1]], dt))
+    return _close(plant, ctrl)
+
+
+def _close(plant, ctrl):
+    """Positive feedback u = K y around inputs 0 / outputs 0–1; returns F → deflection."""
+    loop = control.interconnect(
+        [control.ss(plant.A, plant.B, plant.C, plant.D, plant.dt, inputs=["u", "F"],
+                    outputs=["d", "acc"]),
+         control.ss(ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.dt, inputs=["d", "acc"],
+                    outputs=["u"])],
+        inplist=["F"], outlist=["d"])
+    return loop
+
+
+@pytest.fixture(scope="module")
+def shipped(paper_result):
+    return design_json(paper_result), paper_result.vehicle
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_spring_two_percent_low_is_stable(shipped, name):
+    doc, v = shipped
+    for spring in (0.98, 0.9, 1.1):
+        poles = _loop(doc, name, v, spring=spring).poles()
+        assert np.max(np.abs(poles)) < 1.0, (name, spring)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_payload_sag_no_worse_than_passive(shipped, name):
+    doc, v = shipped
+    ms = v.ms + 80.0
+    loop = _loop(doc, name, v, ms=ms)
+    assert np.max(np.abs(loop.poles())) < 1.0
+    sag = abs(float(loop.dcgain()) * 80.0 * v.g)
+    passive = 80.0 * v.g / v.ks
+    assert sag <= passive * (1 + 1e-6), (name, sag, passive)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_three_ms_of_extra_delay_is_stable(shipped, name):
+    doc, v = shipped
+    extra = round(0.003 / doc["dt_s"])
+    loop = _loop(doc, name, v, delay=int(v.actuator.delay_samples) + extra)
+    assert np.max(np.abs(loop.poles())) < 1.0
+
+
+def test_independent_loop_agrees_with_the_report(paper_result, shipped):
+    """The spectral radius of our sampled loop on a few cars equals the independent one."""
+    doc, v = shipped
+    check = paper_result.design.robustness["c1"]
+    for row, car in zip(check.cars[:5], box(v)[:5], strict=True):
+        assert row.name == car.name
+        loop = _loop(doc, "c1", car.vehicle(v))
+        theirs = float(np.max(np.abs(loop.poles())))
+        assert theirs == pytest.approx(row.spectral_radius, abs=1e-9), row.name
+
+
+def test_robustness_report(paper_result):
+    from codegen.output.summary import robustness_json, robustness_table
+
+    doc = robustness_json(paper_result)
+    c1 = doc["designs"]["c1"]
+    assert c1["meets_every_requirement"], c1["first_failure"]
+    assert len(c1["cars"]) == len(paper_result.design.robustness["passive"].cars)
+    worst = c1["worst"]
+    assert worst["disk_margin"]["value"] >= paper_result.vehicle.requirements.disk_margin
+    assert worst["delay_margin_samples"]["value"] >= 2
+    assert worst["static_sag_vs_passive"]["value"] <= 1 + 1e-6
+    assert worst["spectral_radius"]["value"] < 1
+    json.dumps(doc)
+    text = robustness_table(doc)
+    assert "c1" in text and "disk" in text
+
+
+def test_impossible_requirement_exits_3_naming_it(tmp_path, capsys):
+    text = re.sub(r"^disk_margin = [0-9.]+", "disk_margin = 0.99", DEFAULT_VEHICLE.read_text(),
+                  flags=re.MULTILINE)
+    text = re.sub(r"^max_evaluations = [0-9]+", "max_evaluations = 64", text, flags=re.MULTILINE)
+    vehicle = tmp_path / "impossible.toml"
+    vehicle.write_text(text)
+    build, out = tmp_path / "build", tmp_path / "generated"
+    code = cli.main(["--vehicle", str(vehicle), "--quiet", "--build-dir", str(build),
+                     "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert "disk_margin on car '" in err, err
+    assert not build.exists() and not out.exists()
