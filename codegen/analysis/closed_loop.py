@@ -145,11 +145,12 @@ def simulate_many(loops: list[ClosedLoop], w: np.ndarray, dt: float) -> np.ndarr
         drives.append(w[:-1] @ (g1 - g2).T + w[1:] @ g2.T)
         cs.append(loop.C)
         ds.append(loop.D)
-    ad_t = np.transpose(np.array(ads), (0, 2, 1))
-    drive = np.array(drives)
-    states = np.zeros((len(loops), len(w), n))
+    ad = np.array(ads)
+    drive = np.array(drives)[..., None]
+    states = np.zeros((len(loops), len(w), n, 1))
     for k in range(len(w) - 1):
-        states[:, k + 1] = np.einsum("lj,lji->li", states[:, k], ad_t) + drive[:, k]
+        states[:, k + 1] = ad @ states[:, k] + drive[:, k]
+    states = states[..., 0]
     return np.einsum("lkn,lzn->lkz", states, np.array(cs)) + np.einsum(
         "kw,lzw->lkz", w, np.array(ds))
 

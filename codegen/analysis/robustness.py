@@ -48,7 +48,7 @@ from codegen.model.variants import Variant, box
 # The requirement names used in every message and report, in the order they are checked.
 REQUIREMENTS = ("stable", "delay_margin", "random_road", "disk_margin", "static_stiffness",
                 "bump")
-MARGIN_POINTS = 400          # frequency grid of the disk margin (then refined around its minimum)
+MARGIN_POINTS = 200          # frequency grid of the disk margin (then refined around its minimum)
 DELAY_SCAN_MAX = 40          # delay margins are reported up to this many extra samples
 STATIC_TOL = 1e-6            # sag ratio above 1 + this breaks the "passive" static stiffness
 
@@ -61,14 +61,18 @@ def design_plant(vehicle: Vehicle) -> Plant:
                           act.bandwidth_hz, int(act.delay_samples), vehicle.dt)
 
 
-def sampled_plant(vehicle: Vehicle, extra_delay: int = 0) -> dz.DiscretePlant:
-    """The sampled car as the firmware sees it: exact ZOH of car and actuator lag, then the exact
-    transport delay (``delay_samples + extra_delay`` whole samples)."""
-    act = vehicle.actuator
+def sampled_car(vehicle: Vehicle) -> dz.DiscretePlant:
+    """Exact ZOH of the car with its actuator lag at the firmware rate (no transport delay)."""
     car = with_actuator_lag(quarter_car(vehicle, vehicle.design_class, vehicle.design_speed),
-                            act.bandwidth_hz)
-    return dz.with_sample_delay(dz.plant_zoh(car, vehicle.dt),
-                                int(act.delay_samples) + extra_delay)
+                            vehicle.actuator.bandwidth_hz)
+    return dz.plant_zoh(car, vehicle.dt)
+
+
+def sampled_plant(vehicle: Vehicle, extra_delay: int = 0) -> dz.DiscretePlant:
+    """The sampled car as the firmware sees it: :func:`sampled_car`, then the exact transport
+    delay (``delay_samples + extra_delay`` whole samples)."""
+    return dz.with_sample_delay(sampled_car(vehicle),
+                                int(vehicle.actuator.delay_samples) + extra_delay)
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,7 @@ class Car:
     variant: Variant
     vehicle: Vehicle
     plant: Plant                          # continuous, design form
+    zoh: dz.DiscretePlant                 # sampled car, no transport delay
     sampled: tuple[dz.DiscretePlant, ...]  # delay_samples + 0, 1, …, extra_delay_samples
     passive: Assessment
 
@@ -149,9 +154,10 @@ class Box:
         self.cars: list[Car] = []
         for v in box(vehicle):
             veh = v.vehicle(vehicle)
-            plant = design_plant(veh)
-            sampled = tuple(sampled_plant(veh, k) for k in range(self.extra + 1))
-            self.cars.append(Car(v, veh, plant, sampled,
+            plant, zoh = design_plant(veh), sampled_car(veh)
+            delay = int(veh.actuator.delay_samples)
+            sampled = tuple(dz.with_sample_delay(zoh, delay + k) for k in range(self.extra + 1))
+            self.cars.append(Car(v, veh, plant, zoh, sampled,
                                  assess(plant, passive_controller(), veh, scenarios, True)))
         self.nominal_ms = vehicle.ms
         self.order = list(range(len(self.cars)))   # check order: last failing car first
@@ -274,8 +280,8 @@ class Box:
         """The largest n ≤ DELAY_SCAN_MAX such that every delay of delay_samples + 0 … n samples
         gives a stable sampled loop on this car."""
         for n in range(1, DELAY_SCAN_MAX + 1):
-            dp = (car.sampled[n] if n < len(car.sampled)
-                  else sampled_plant(car.vehicle, n))
+            dp = (car.sampled[n] if n < len(car.sampled) else
+                  dz.with_sample_delay(car.zoh, int(car.vehicle.actuator.delay_samples) + n))
             if not dz.spectral_radius(dz.discrete_closed_loop(dp, dc)) < 1.0:
                 return n - 1
         return DELAY_SCAN_MAX

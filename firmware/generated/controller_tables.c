@@ -4,41 +4,48 @@
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
  */
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q13.18 (LSB 3.8147e-06), |x0| <= 962139477 (1.16 bits below INT32_MAX), row shift 30
- *   x1: Q12.19 (LSB 1.90735e-06), |x1| <= 1059837212 (1.02 bits below INT32_MAX), row shift 30
- *   x2: Q5.26 (LSB 1.49012e-08), |x2| <= 1055914123 (1.02 bits below INT32_MAX), row shift 18
- *   x3: Q4.27 (LSB 7.45058e-09), |x3| <= 842638368 (1.35 bits below INT32_MAX), row shift 20
- *   x4: Q7.24 (LSB 5.96046e-08), |x4| <= 565982941 (1.92 bits below INT32_MAX), row shift 26
- *   x5: Q1.30 (LSB 9.31323e-10), |x5| <= 1055095661 (1.03 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 39938141068984320; state accumulators |acc_i| <= 2305948828212519824, 2306290721428513504, 768434524826976, 4997955033031944, 145551545295400552, 218506141634024
- *   (INT64_MAX = 9223372036854775807; headroom 2.00 bits).
- * |force - float controller| <= 14.4286 N for the same inputs and applied force. */
+ *   x0: Q11.20 (LSB 9.53674e-07), |x0| <= 1038133844 (1.05 bits below INT32_MAX), row shift 31
+ *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 752704015 (1.51 bits below INT32_MAX), row shift 28
+ *   x2: Q9.22 (LSB 2.38419e-07), |x2| <= 687490795 (1.64 bits below INT32_MAX), row shift 20
+ *   x3: Q5.26 (LSB 1.49012e-08), |x3| <= 544859238 (1.98 bits below INT32_MAX), row shift 20
+ *   x4: Q13.18 (LSB 3.8147e-06), |x4| <= 539774031 (1.99 bits below INT32_MAX), row shift 18
+ *   x5: Q8.23 (LSB 1.19209e-07), |x5| <= 553800664 (1.96 bits below INT32_MAX), row shift 19
+ *   x6: Q12.19 (LSB 1.90735e-06), |x6| <= 839273009 (1.36 bits below INT32_MAX), row shift 16
+ *   x7: Q3.28 (LSB 3.72529e-09), |x7| <= 1027419514 (1.06 bits below INT32_MAX), row shift 16
+ *   x8: Q12.19 (LSB 1.90735e-06), |x8| <= 786432803 (1.45 bits below INT32_MAX), row shift 15
+ *   output accumulator |acc| <= 95489889494532096; state accumulators |acc_i| <= 4612341381539696968, 576463373923112488, 2726721140585216, 2267794479697456, 513181677304896, 967776218258952, 93525443735424, 67895169617664, 25769803786384
+ *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
+ * |force - float controller| <= 5.1255 N for the same inputs and applied force. */
 #include "controller_tables.h"
 
 static const int32_t out_coef[CTRL_NX + CTRL_NY] = {
-    13031470, -4960575, 512453, -31285,
-    35889, -2363, 32755898, -1514610198,
+    36083273, 6891455, 905889, -137210,
+    15858, 367144, -2484, 12079,
+    0, -1841574394, -1471392755,
 };
 
-/* CTRL_NX rows of [x0..x5, y0, y1, u] */
+/* CTRL_NX rows of [x0..x8, y0, y1, u] */
 static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
-    1073672860, 68290, -5392, 342, -381, 25, 1211425893, -1316794676, -749038982,
-    -272437, 1073569349, 36423, -1886, 2441, -154, 1954653657, -1866991397, -1331772084,
-    -61368, -99408, 123255, 39883, -13433, 1479, 16175418, -1142116424, 190421540,
-    -43955, -29132, -622504, 774101, 803106, -25990, -86079562, -1014667412, 1685074363,
-    -158730, -263631, -93841, -712629, 66448078, 53854, 2114192190, -952062307, -24281695,
-    14662, 26051, 9897, -19952, -17886, 559, 1474843, 69182447, 1669984431,
+    2147104071, 684265, 0, 0, 0, 0, 0, 0, 0, -7287992, 24346170, 863507,
+    -25561, 268388009, 0, 0, 0, 0, 0, 0, 0, 7715, -1514313335, 2695,
+    0, 0, 927797, 313279, 0, 0, 0, 0, 0, -1844760816, 29563944, -7523360,
+    0, 0, -96099, 927797, 0, 0, 0, 0, 0, 2042439918, -56180252, -15131746,
+    0, 0, 0, 0, 231188, 0, 0, 0, 0, 0, 0, 1113948504,
+    0, 0, 0, 0, 0, 425069, 0, 0, 0, -1621708421, -36656001, -40413723,
+    0, 0, 0, 0, 0, 0, 29447, 0, 0, 0, 0, 2019232848,
+    0, 0, 0, 0, 0, 0, 0, 502, 0, -5335, -2011196115, 60938912,
+    0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1717986918,
 };
 
 static const uint8_t state_shift[CTRL_NX] = {
-    30, 30, 18, 20, 26, 16,
+    31, 28, 20, 20, 18, 19, 16, 16, 15,
 };
 
 const ctrl_tables_t ctrl_tables = {
     .nx = CTRL_NX,
     .ny = CTRL_NY,
     .out_coef = out_coef,
-    .out_shift = 30,
+    .out_shift = 32,
     .state_coef = state_coef,
     .state_shift = state_shift,
     .force_limit_raw = CTRL_FORCE_LIMIT_RAW,

@@ -3,7 +3,7 @@
  * dbc     suspension.dbc sha256 e2933906bd872b2cf81e5383e76bdb4ad65012e98e7a79a5329d99974002217a
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
  */
-/* Fixed-point tables of controller c1 (balanced realisation).
+/* Fixed-point tables of controller c1 (modal realisation).
  * Inputs: y0 = SuspDefl counts of 1e-05 m, y1 = BodyAcc counts of 0.002 m/s^2 (any int16);
  * output: Force counts of 0.1 N, clamped to +-CTRL_FORCE_LIMIT_RAW. The step is the
  * contract of docs/architecture.md; docs/fixed-point.md has the proof summarised below. */
@@ -12,7 +12,7 @@
 
 #include "controller.h"
 
-#define CTRL_NX 6
+#define CTRL_NX 9
 #define CTRL_NY 2
 #define CTRL_SAMPLE_PERIOD_US 1000
 #define CTRL_FORCE_LIMIT_RAW 15000
