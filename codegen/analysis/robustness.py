@@ -15,7 +15,8 @@ a controller must pass, in this order (the first failure is the reason it is ref
    commanded force (delay and actuator inside L);
 5. **static stiffness** — under a payload Δm = ms − ms_nominal the sag ``Δm g / (ks − k0)``,
    with ``k0`` the controller's DC gain from deflection to force, is no worse than the passive
-   ``Δm g / ks`` (``k0 ≤ 0``);
+   ``Δm g / ks`` (``k0 ≤ 0``; ``static_stiffness = "passive"``) or, for ``"levelling"``, within
+   ``LEVEL_TOL_M`` of zero (no design here has the integral action that needs: it fails);
 6. **bump** — the Eq. 30 bump peaks within the same limits.
 
 Only the sampled loop has the exact delay, so stability and the margins are judged on it; the
@@ -51,6 +52,7 @@ REQUIREMENTS = ("stable", "delay_margin", "random_road", "disk_margin", "static_
 MARGIN_POINTS = 200          # frequency grid of the disk margin (then refined around its minimum)
 DELAY_SCAN_MAX = 40          # delay margins are reported up to this many extra samples
 STATIC_TOL = 1e-6            # sag ratio above 1 + this breaks the "passive" static stiffness
+LEVEL_TOL_M = 1e-3           # "levelling": the sag under any payload within this (m)
 
 
 def design_plant(vehicle: Vehicle) -> Plant:
@@ -246,10 +248,14 @@ class Box:
             row.passive_sag_m = payload / car.variant.ks
             row.static_sag_m = payload / net if net > 0 else math.inf
             ratio = row.static_sag_m / row.passive_sag_m
-            if self.static_rule == "passive" and not ratio <= 1 + STATIC_TOL and fail(
+            broken = (not ratio <= 1 + STATIC_TOL if self.static_rule == "passive"
+                      else not abs(row.static_sag_m) <= LEVEL_TOL_M)
+            if broken and fail(
                     "static_stiffness", i, f"sag {row.static_sag_m * 1e3:.1f} mm under "
                     f"{payload / car.vehicle.g:+.0f} kg, passive {row.passive_sag_m * 1e3:.1f} mm"
-                    f" (controller DC stiffness {-k0:.4g} N/m)"):
+                    f" (controller DC stiffness {-k0:.4g} N/m; '{self.static_rule}' requires "
+                    + ("no more than passive)" if self.static_rule == "passive" else
+                       f"at most {LEVEL_TOL_M * 1e3:g} mm)")):
                 return done()
         sc = self.scenarios
         peaks = bump_peaks_many([self.cars[i].plant for i in live], ctrl,

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from codegen.analysis.closed_loop import Assessment
+from codegen.analysis.robustness import REQUIREMENTS
 from codegen.model.observer import ObserverController
 from codegen.synthesis.hinf import Infeasible, SynthesisError
 from codegen.synthesis.weights import WEIGHT_NAMES
@@ -202,9 +203,12 @@ def search(name: str, synthesise: Synthesise, assess: Assess, backoffs: tuple[fl
                   f"{least.assessment.worst[1]:.3f} x limit with weights {least.weights}"
                   if least else "")
         if refused:
+            # the candidate that got furthest through the requirements, in their check order
             boxed = [c for c in refused if c.info.get("nominal_feasible")] or refused
+            furthest = max(boxed, key=lambda c: (REQUIREMENTS.index(c.info["box_refused_by"])
+                                                 if "box_refused_by" in c.info else -1, -c.index))
             detail += (f"; {len(refused)} refused by a requirement or at the firmware rate, "
-                       f"e.g. {boxed[0].weights}: {boxed[0].verdict[len('rejected: '):]}")
+                       f"furthest {furthest.weights}: {furthest.verdict[len('rejected: '):]}")
         raise SynthesisError(f"{name}: no weight choice on the start grid meets every limit and "
                              f"requirement{detail}")
     # Starts: the given extra points (design_all passes the LQG bound's weights, at the largest

@@ -129,9 +129,16 @@ def test_robustness_report(paper_result):
 
 
 def test_impossible_requirement_exits_3_naming_it(tmp_path, capsys):
-    text = re.sub(r"^disk_margin = [0-9.]+", "disk_margin = 0.99", DEFAULT_VEHICLE.read_text(),
-                  flags=re.MULTILINE)
-    text = re.sub(r"^max_evaluations = [0-9]+", "max_evaluations = 64", text, flags=re.MULTILINE)
+    """Ride-height levelling needs integral action, which no design has: every candidate sags
+    on the payload vertices, and the failure names the requirement and the car."""
+    text = DEFAULT_VEHICLE.read_text()
+    for pattern, value in ((r"static_stiffness = \S+", 'static_stiffness = "levelling"'),
+                           (r"max_evaluations = \S+", "max_evaluations = 64"),
+                           (r"sprung_mass_kg = \[.*?\]", "sprung_mass_kg = [290.0, 320.0]"),
+                           (r"damping_tolerance = \S+", "damping_tolerance = 0.05"),
+                           (r"tire_stiffness_tolerance = \S+", "tire_stiffness_tolerance = 0.05")):
+        text, count = re.subn("^" + pattern, value, text, flags=re.MULTILINE)
+        assert count == 1, pattern
     vehicle = tmp_path / "impossible.toml"
     vehicle.write_text(text)
     build, out = tmp_path / "build", tmp_path / "generated"
@@ -139,5 +146,21 @@ def test_impossible_requirement_exits_3_naming_it(tmp_path, capsys):
                      "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 3, err
-    assert "disk_margin on car '" in err, err
+    assert re.search(r"static_stiffness on car 'ms (290|320) kg, [^']*': sag", err), err
+    assert "'levelling' requires" in err
     assert not build.exists() and not out.exists()
+
+
+def test_air_spring_vehicle_meets_every_requirement(tmp_path, capsys):
+    """The second case: the paper car with an air spring (ks ∝ ms over the whole payload range)."""
+    build = tmp_path / "build"
+    vehicle = DEFAULT_VEHICLE.parent / "paper-air.toml"
+    code = cli.main(["--vehicle", str(vehicle), "--reports-only", "--quiet", "--build-dir",
+                     str(build)])
+    assert code == 0, capsys.readouterr().err
+    doc = json.loads((build / "robustness.json").read_text())
+    for name in DESIGNS:
+        design = doc["designs"][name]
+        assert design["meets_every_requirement"], (name, design["first_failure"])
+        assert design["worst"]["disk_margin"]["value"] >= 0.5
+        assert design["worst"]["static_sag_vs_passive"]["value"] <= 1 + 1e-6
