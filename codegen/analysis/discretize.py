@@ -27,7 +27,9 @@ one extra state ``p``. With B̄ = Φ Γ2 + Γ1 − Γ2 and D̄ = Dy + Cc Γ2::
     u_unsat_k = [Cc, −D̄ Dyu] [ξ; p] + D̄ y_k
     [ξ; p]⁺   = [[Φ, −B̄ Dyu], [0, 0]] [ξ; p] + [B̄; 0] y_k + [Γu; 1] u_k
 
-which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/architecture.md.
+which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/architecture.md. With
+``Dyu = 0`` (an actuator lag: the applied force is a plant state, the samples hold no force term)
+p is dead and left out: ``[A, B, C, D, E] = [Φ, B̄, Cc, D̄, Γu]``.
 """
 
 from __future__ import annotations
@@ -134,6 +136,11 @@ def controller_to_firmware(ctrl, dyu: np.ndarray, dt: float) -> DiscreteControll
     phi, gam1, gam2, gam_u = hold_equivalent(ac, by, bu, dt)
     b_bar = phi @ gam2 + gam1 - gam2
     d_bar = dy + cc @ gam2
+    if not np.any(dyu):
+        # no force in the raw samples (an actuator lag makes the applied force a plant state):
+        # the state p = u_{k−1} would be dead, so the form is the plain one
+        return DiscreteController(ctrl.name, phi, b_bar, cc, d_bar, gam_u, dt,
+                                  getattr(ctrl, "description", ""))
     a = np.block([[phi, -b_bar @ dyu], [np.zeros((1, n)), np.zeros((1, 1))]])
     b = np.vstack([b_bar, np.zeros((1, ny))])
     e = np.vstack([gam_u, np.ones((1, 1))])

@@ -12,7 +12,7 @@
 
 #include "controller.h"
 
-#define CTRL_NX 9
+#define CTRL_NX 8
 #define CTRL_NY 2
 #define CTRL_SAMPLE_PERIOD_US 1000
 #define CTRL_FORCE_LIMIT_RAW 15000

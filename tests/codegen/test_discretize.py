@@ -159,17 +159,16 @@ def test_actuator_vector_margin_matches_the_continuous_loop(paper_result, paper_
 
 def test_vector_margin_predicts_the_gain_that_destabilises(paper_result, paper_design):
     """At a real-axis minimum (1 + G = v) the loop goes unstable for actuator gain 1/(1 − v).
-    The Lagrange-dual LQG bound has its minimum at DC (which is why the design refuses it)."""
-    import math
+    The Lagrange-dual LQG bound of the bare car has its minimum at DC."""
 
-    from codegen.synthesis.hinf import central_controller
-    from codegen.synthesis.weights import weighted_plant
+    from codegen.synthesis.design import quarter_car_plant
+    from codegen.synthesis.lqg import lqg_bound
 
-    dp = paper_result.plant
-    weights = paper_design.searches["lqg"]["bound"]["weights"]
-    ctrl, _ = central_controller(weighted_plant(paper_design.plant, weights, allow_zero=True),
-                                 math.inf, "bound", "")
-    dc = dz.controller_to_firmware(ctrl, paper_design.plant.Dyu, dp.dt)
+    # the bare car (ideal actuator, no delay), where the dual optimum cancels the spring
+    car = quarter_car_plant(paper_design.vehicle)
+    dp = dz.plant_zoh(car, paper_design.vehicle.dt)
+    ctrl = lqg_bound(car, 3.0, "bound", lambda _m: None).controller
+    dc = dz.controller_to_firmware(ctrl, car.Dyu, dp.dt)
     m = dz.loop_margins(dp, dc)
     assert m.vector < dz.VECTOR_MARGIN_MIN
     if m.freq_rad_s > 1e-2:
