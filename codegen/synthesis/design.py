@@ -1,10 +1,11 @@
 """Entry point of the design part: vehicle file → C1 (H∞), C2 (frequency-weighted H∞), LQG.
 
-``design_all(vehicle)`` builds the quarter-car plant at the design road class and speed, chooses
-for each design the z2 weights (and for C1/C2 the γ back-off) that minimise the random-road RMS body
-acceleration while every limit of the design scenarios holds (``codegen.synthesis.weight_search``),
-and
-reports the linear closed-loop figures of passive, C1, C2 and LQG. See docs/design.md.
+``design_all(vehicle)`` builds the quarter-car plant with its actuator lag and delay at the design
+road class and speed, chooses for each design the z2 weights (and for C1/C2 the γ back-off) that
+minimise the nominal random-road RMS body acceleration while every limit of the design scenarios
+and every requirement on every car of the uncertainty box holds
+(``codegen.synthesis.weight_search``, ``codegen.analysis.robustness``), and reports the linear
+closed-loop figures of passive, C1, C2 and LQG and their robustness report. See docs/design.md.
 """
 
 from __future__ import annotations

@@ -5,9 +5,9 @@ body acceleration subject to every limit of the design scenarios.
     subject to rms_multiple · RMS(q) ≤ limit(q),  peak_bump(q) ≤ limit(q),
                q ∈ {stroke, tyre load, force}
                the controller's own dynamics A Hurwitz
-               implementable at the firmware rate (``implementable``: design.py passes
-               codegen.analysis.discretize.sampled_loop_check — sampled loop max|λ| ≤ 1 − 1e-5 and
-               actuator vector margin ≥ 0.2)
+               ``implementable``: design.py passes, cheap, the nominal sampled loop with the
+               exact delay (max|λ| ≤ 1 − 1e-5) and, full, every requirement on every car of the
+               uncertainty box (codegen.analysis.robustness.Box.check)
 
 Method: a 4×4×4 grid of weight decades 0.01 … 10 (at the middle back-off), then feasible-point
 pattern searches (Hooke & Jeeves style) from the extra starts given, the best feasible grid point
