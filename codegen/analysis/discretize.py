@@ -27,7 +27,9 @@ one extra state ``p``. With B̄ = Φ Γ2 + Γ1 − Γ2 and D̄ = Dy + Cc Γ2::
     u_unsat_k = [Cc, −D̄ Dyu] [ξ; p] + D̄ y_k
     [ξ; p]⁺   = [[Φ, −B̄ Dyu], [0, 0]] [ξ; p] + [B̄; 0] y_k + [Γu; 1] u_k
 
-which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/architecture.md.
+which is the firmware form u = C x + D y, x⁺ = A x + B y + E u of docs/architecture.md. With
+``Dyu = 0`` (an actuator lag: the applied force is a plant state, the samples hold no force term)
+p is dead and left out: ``[A, B, C, D, E] = [Φ, B̄, Cc, D̄, Γu]``.
 """
 
 from __future__ import annotations
@@ -134,6 +136,11 @@ def controller_to_firmware(ctrl, dyu: np.ndarray, dt: float) -> DiscreteControll
     phi, gam1, gam2, gam_u = hold_equivalent(ac, by, bu, dt)
     b_bar = phi @ gam2 + gam1 - gam2
     d_bar = dy + cc @ gam2
+    if not np.any(dyu):
+        # no force in the raw samples (an actuator lag makes the applied force a plant state):
+        # the state p = u_{k−1} would be dead, so the form is the plain one
+        return DiscreteController(ctrl.name, phi, b_bar, cc, d_bar, gam_u, dt,
+                                  getattr(ctrl, "description", ""))
     a = np.block([[phi, -b_bar @ dyu], [np.zeros((1, n)), np.zeros((1, 1))]])
     b = np.vstack([b_bar, np.zeros((1, ny))])
     e = np.vstack([gam_u, np.ones((1, 1))])
@@ -402,3 +409,37 @@ def sampled_loop_check(dp: DiscretePlant, ctrl, with_margin: bool = True,
         f"sampled actuator vector margin {m.vector:.3f} < {margin_min:g} "
         f"(at {m.freq_rad_s:.3g} rad/s)")
     return SampledCheck(rho, m.vector, m.freq_rad_s, reason)
+
+
+def with_sample_delay(dp: DiscretePlant, samples: int) -> DiscretePlant:
+    """The sampled plant behind a transport delay of ``samples`` whole periods.
+
+    A shift register ``r`` holds the past commands: ``r1⁺ = u_k``, ``r_{i+1}⁺ = r_i``, and the car
+    gets ``u_{k−n} = r_n``. An accelerometer with force feed-through (``Dyu ≠ 0``, no actuator
+    lag) sees the force of the previous period, ``u_{k−1−n}``, so the register is one longer and
+    ``Dyu`` moves into ``Cy``. ``samples`` 0 returns ``dp`` unchanged.
+    """
+    if samples == 0:
+        return dp
+    if samples < 0:
+        raise DiscretizationError(f"delay: must be >= 0 samples, got {samples}")
+    n = dp.A.shape[0]
+    feed = bool(np.any(dp.Dyu != 0))
+    m = samples + int(feed)
+    a = np.zeros((n + m, n + m))
+    a[:n, :n] = dp.A
+    a[:n, n + samples - 1] = dp.Bu[:, 0]
+    for i in range(1, m):
+        a[n + i, n + i - 1] = 1.0
+    bu = np.zeros((n + m, 1))
+    bu[n, 0] = 1.0
+    cy = np.hstack([dp.Cy, np.zeros((dp.Cy.shape[0], m))])
+    if feed:
+        cy[:, n + m - 1] = dp.Dyu[:, 0]
+    # the force row of z is the command (Dzu); the rows that saw the applied force see r_n
+    force_row = np.zeros_like(dp.Dzu)
+    force_row[-1] = dp.Dzu[-1]
+    cz = np.hstack([dp.Cz, np.zeros((dp.Cz.shape[0], m))])
+    cz[:, n + samples - 1] = (dp.Dzu - force_row)[:, 0]
+    return DiscretePlant(a, bu, np.vstack([dp.Bw, np.zeros((m, dp.Bw.shape[1]))]), cy,
+                         np.zeros_like(dp.Dyu), dp.Dyw, cz, force_row, dp.dt)
