@@ -1,8 +1,9 @@
-"""``python -m hil``: bench runs (``run``), the demo comparison (``demo``), scenario ``list``.
+"""``python -m hil``: bench runs (``run``), the demo comparison (``demo``), the fault-injection
+matrix (``faults``), scenario ``list``.
 
 Exit codes: 0 done, 1 a run failed (bus, firmware, a diverging loop), 2 bad options or input files
 (the message names the option, field or file line), 3 the demo's runs completed but the firmware
-missed the 1 % agreement with the float design.
+missed the 1 % agreement with the float design, or a fault kind failed its criteria.
 
 Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
 ``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other.
@@ -11,6 +12,7 @@ Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every othe
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections.abc import Sequence
@@ -91,7 +93,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="python -m hil", description=__doc__.split("\n")[0])
-    sub = top.add_subparsers(dest="command", required=True, metavar="{run,demo,list}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="{run,demo,faults,list}")
 
     run = sub.add_parser("run", help="one scenario with one controller")
     run.add_argument("--scenario", required=True, metavar="NAME",
@@ -115,6 +117,22 @@ def parser() -> argparse.ArgumentParser:
     _common(demo)
     demo.add_argument("--controllers", default=",".join(DEMO_CONTROLLERS), metavar="LIST",
                       help="comma-separated (default: %(default)s)")
+
+    faults = sub.add_parser("faults", help="the fault-injection matrix against the firmware "
+                            "on the bus (build/hil/faults/summary.json)")
+    faults.add_argument("--kinds", metavar="LIST",
+                        help="comma-separated kinds (default: all; `--kinds list` names them)")
+    faults.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE, metavar="FILE",
+                        help="vehicle file (default: %(default)s)")
+    faults.add_argument("--design", type=Path, default=DEFAULT_DESIGN, metavar="FILE",
+                        help="design.json of the firmware's tables (default: %(default)s)")
+    faults.add_argument("--seed", type=_seed, default=0, metavar="N", help="road and noise seed")
+    faults.add_argument("--bus", default="auto", metavar="auto|vcan0|vm|IFACE",
+                        help="CAN bus (default: auto)")
+    faults.add_argument("--firmware-binary", type=Path, metavar="FILE",
+                        help="ECU executable (default: build/firmware/suspension-ecu)")
+    faults.add_argument("--out", type=Path, default=BUILD / "hil" / "faults", metavar="DIR",
+                        help="results directory (default: %(default)s)")
 
     sub.add_parser("list", help="print the scenario names")
     return top
@@ -233,6 +251,42 @@ def cmd_demo(args, argv: Sequence[str]) -> int:
     return CHECK_FAILED if failed else 0
 
 
+def cmd_faults(args, argv: Sequence[str]) -> int:
+    """The matrix; exit 0 when every (non-informational) kind passed, 3 when one failed."""
+    from hil.can import fault_matrix
+
+    if args.kinds == "list":
+        print("\n".join(f"{k.name:<16} {k.injected}" for k in fault_matrix.select(None)))
+        return 0
+    try:
+        kinds = fault_matrix.select(args.kinds)
+    except fault_matrix.MatrixError as exc:
+        raise UsageError(str(exc)) from None
+    vehicle, design = _load(args)
+    if design.fixed is None:
+        raise UsageError(f"{args.design}: fixed: missing (the firmware's tables are needed)")
+    iface = interface.resolve_bus(args.bus)
+    if iface == "vm":
+        sys.stdout.flush()
+        code = vm.reexec_in_vm(argv)
+        summary = args.out / "summary.json"
+        if code in (0, CHECK_FAILED) and summary.is_file():
+            print(fault_matrix.format_table(json.loads(summary.read_text(encoding="utf-8"))))
+        return code
+
+    def show(result: dict) -> None:
+        verdict = "info" if result["informational"] else "pass" if result["passed"] else "FAIL"
+        print(f"{result['kind']:<16} {verdict:<5} {result['wall_s']:6.1f} s", flush=True)
+
+    kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
+    summary = fault_matrix.run_matrix(kinds, iface, vehicle, design.fixed, args.out,
+                                      seed=args.seed, progress=show, **kwargs)
+    print(fault_matrix.format_table(summary))
+    print(f"{summary['kinds_passed']} of {summary['kinds_tried']} kinds passed "
+          f"({len(summary['informational'])} informational); {args.out / 'summary.json'}")
+    return 0 if summary["kinds_passed"] == summary["kinds_tried"] else CHECK_FAILED
+
+
 def format_table(results: list[dict]) -> str:
     """Comparison table: RMS and peaks, constraint verdicts, change against passive and float."""
     head = (f"{'scenario':<12} {'controller':<10} {'rms acc':>8} {'rms defl':>9} {'rms load':>9} "
@@ -273,7 +327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "list":
         print("\n".join(scenarios.names()))
         return 0
-    sub = {"run": cmd_run, "demo": cmd_demo}[args.command]
+    sub = {"run": cmd_run, "demo": cmd_demo, "faults": cmd_faults}[args.command]
     try:
         return sub(args, argv)
     except (UsageError, VehicleFileError, RoadError, DesignError, SensorError, RunError) as exc:

@@ -29,3 +29,10 @@ test-hil: $(VENV_STAMP) firmware design-json
 
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json
+
+# The fault-injection matrix against the compiled ECU on the bus (one VM here), docs/bench.md:
+# build/hil/faults/summary.json. FAULT_KINDS=a,b runs some (`python -m hil faults --kinds list`).
+FAULT_KINDS ?=
+.PHONY: fault faults
+fault faults: $(VENV_STAMP) firmware design-json
+	$(PY) -m hil faults --vehicle $(VEHICLE) --bus $(HIL_BUS) $(if $(FAULT_KINDS),--kinds $(FAULT_KINDS))

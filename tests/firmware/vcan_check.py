@@ -141,15 +141,36 @@ def periodic_run(ecu: Path, iface: str, c: Checks) -> None:
 
 
 def interface_down(ecu: Path, iface: str, c: Checks) -> None:
+    # Down and up again while running is bus silence: the ECU stays and answers afterwards.
     proc = start(ecu, iface)
     subprocess.run(["ip", "link", "set", "down", iface], check=True)
+    time.sleep(0.5)
+    alive = proc.poll() is None
+    subprocess.run(["ip", "link", "set", "up", iface], check=True)
+    dump = subprocess.Popen(["candump", "-L", iface], stdout=subprocess.PIPE, text=True)
+    time.sleep(1.0)  # candump is listening
+    subprocess.run(["cansend", iface, sensor_hex(0, 0, 0)], check=True)
+    time.sleep(0.5)
+    code, err = stop(proc) if proc.poll() is None else (proc.returncode, proc.communicate()[1])
+    dump.send_signal(signal.SIGINT)
+    out, _ = dump.communicate(timeout=5)
+    answered = any(i == FORCE.frame_id for i, _ in parse_candump(out))
+    c.check("interface down and up while running -> keeps running, answers again, exit 0",
+            alive and answered and code == 0, f"alive {alive}, answered {answered}, exit {code}: "
+            f"{err}")
+    # Removed while running: the socket is gone for good -> exit 3 naming it.
+    spare = "vcanspare"
+    subprocess.run(["ip", "link", "add", "dev", spare, "type", "vcan"], check=True)
+    subprocess.run(["ip", "link", "set", "up", spare], check=True)
+    proc = start(ecu, spare)
+    subprocess.run(["ip", "link", "delete", "dev", spare], check=True)
     try:
         _, err = proc.communicate(timeout=10)
     except subprocess.TimeoutExpired:
         proc.kill()
         _, err = proc.communicate()
-    c.check("interface going down while running -> exit 3",
-            proc.returncode == 3 and f"interface {iface} failed" in err,
+    c.check("interface removed while running -> exit 3",
+            proc.returncode == 3 and f"interface {spare} failed" in err,
             f"exit {proc.returncode}: {err}")
     result = subprocess.run([str(ecu), "--iface", iface], capture_output=True, text=True,
                             timeout=5)

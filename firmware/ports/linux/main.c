@@ -2,7 +2,8 @@
  *
  *   suspension-ecu --iface IFACE [--mode triggered|periodic] [--timeout-ms N]
  *
- * Exit status: 0 after SIGINT/SIGTERM, 2 bad arguments, 3 interface missing, down or unusable. */
+ * Exit status: 0 after SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at start, or
+ * removed or unusable while running (going down while running is bus silence, not an exit). */
 #define _DEFAULT_SOURCE /* sigaction, timerfd */
 
 #include <errno.h>
@@ -13,6 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <sys/timerfd.h>
 #include <unistd.h>
 
@@ -57,7 +59,8 @@ static void usage(FILE *out)
             "                     1..%u (default %u)\n"
             "  --help             this text\n"
             "\n"
-            "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down.\n",
+            "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at\n"
+            "start, or removed while running (down while running: fail-safe until it is up).\n",
             SUSPENSION_SENSOR_FRAME_FRAME_ID, SUSPENSION_FORCE_CMD_FRAME_ID,
             SUSPENSION_ECU_STATUS_FRAME_ID, ECU_STATUS_PERIOD, (unsigned)CTRL_SAMPLE_PERIOD_US,
             MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS);
@@ -143,10 +146,28 @@ static bool install_signal_handlers(void)
     return sigaction(SIGINT, &action, NULL) == 0 && sigaction(SIGTERM, &action, NULL) == 0;
 }
 
-/* false when the socket reports an error (interface gone or down). */
-static bool socket_healthy(const struct pollfd *p)
+/* true when the socket can no longer be used. An interface that goes down (ENETDOWN) is only bus
+ * silence: the watchdog or the empty periods put the ECU in fail-safe, and it carries on when the
+ * interface comes back up. One that is removed (ENODEV) or any other error ends the ECU. Reading
+ * SO_ERROR clears the error, so POLLERR does not repeat. */
+static bool socket_failed(int fd, const struct pollfd *p)
 {
-    return (p->revents & (POLLERR | POLLHUP | POLLNVAL)) == 0;
+    if ((p->revents & (POLLHUP | POLLNVAL)) != 0) {
+        return true;
+    }
+    if ((p->revents & POLLERR) == 0) {
+        return false;
+    }
+    int err = 0;
+    socklen_t len = sizeof err;
+    if (getsockopt(fd, SOL_SOCKET, SO_ERROR, &err, &len) != 0) {
+        return true;
+    }
+    if (err == ENETDOWN) {
+        fputs("suspension-ecu: interface down: no frames until it is up again\n", stderr);
+        return false;
+    }
+    return err != 0;
 }
 
 static int run_triggered(ecu_t *ecu, int can_fd)
@@ -158,7 +179,7 @@ static int run_triggered(ecu_t *ecu, int can_fd)
             perror("suspension-ecu: poll");
             return EXIT_INTERFACE;
         }
-        if (n > 0 && !socket_healthy(&p)) {
+        if (n > 0 && socket_failed(can_fd, &p)) {
             return EXIT_INTERFACE;
         }
         hal_can_frame_t frame;
@@ -187,7 +208,7 @@ static int run_periodic(ecu_t *ecu, int can_fd)
         if (n < 0 && errno != EINTR) {
             perror("suspension-ecu: poll");
             status = EXIT_INTERFACE;
-        } else if (n > 0 && !socket_healthy(&p[1])) {
+        } else if (n > 0 && socket_failed(can_fd, &p[1])) {
             status = EXIT_INTERFACE;
         } else if (n > 0 && (p[0].revents & POLLIN) != 0) {
             uint64_t expirations = 0;
@@ -230,7 +251,7 @@ int main(int argc, char **argv)
     const int status = (opt.mode == ECU_TRIGGERED) ? run_triggered(&ecu, can_fd)
                                                     : run_periodic(&ecu, can_fd);
     if (status == EXIT_INTERFACE) {
-        fprintf(stderr, "suspension-ecu: interface %s failed (down or removed)\n", opt.iface);
+        fprintf(stderr, "suspension-ecu: interface %s failed (removed or unusable)\n", opt.iface);
     }
     fprintf(stderr,
             "suspension-ecu: %" PRIu32 " steps, mode %u, rejected %u, missed %u, overruns %u, "
