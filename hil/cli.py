@@ -12,7 +12,6 @@ Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every othe
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -266,17 +265,15 @@ def cmd_faults(args, argv: Sequence[str]) -> int:
     if design.fixed is None:
         raise UsageError(f"{args.design}: fixed: missing (the firmware's tables are needed)")
     iface = interface.resolve_bus(args.bus)
-    if iface == "vm":
+    if iface == "vm":  # the guest prints the table; summary.json lands here in build/
         sys.stdout.flush()
-        code = vm.reexec_in_vm(argv)
-        summary = args.out / "summary.json"
-        if code in (0, CHECK_FAILED) and summary.is_file():
-            print(fault_matrix.format_table(json.loads(summary.read_text(encoding="utf-8"))))
-        return code
+        return vm.reexec_in_vm(argv)
 
     def show(result: dict) -> None:
         verdict = "info" if result["informational"] else "pass" if result["passed"] else "FAIL"
-        print(f"{result['kind']:<16} {verdict:<5} {result['wall_s']:6.1f} s", flush=True)
+        failed = [k for k, ok in result["checks"].items() if not ok]
+        print(f"{result['kind']:<16} {verdict:<5} {result['wall_s']:6.1f} s"
+              f"{'  failed: ' + ', '.join(failed) if failed else ''}", flush=True)
 
     kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
     summary = fault_matrix.run_matrix(kinds, iface, vehicle, design.fixed, args.out,

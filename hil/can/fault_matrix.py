@@ -28,7 +28,7 @@ from codegen.inputs.vehicle import Vehicle
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.faults import KINDS, Delivered, FaultKind, Frame, Injector, Record, judge
 from hil.can.interface import BusError
-from hil.can.link import FirmwareLink, load_protocol, open_bus
+from hil.can.link import LOCKSTEP_ECU_TIMEOUT_MS, FirmwareLink, load_protocol, open_bus
 from hil.sim import scenarios
 from hil.sim.plant import QuarterCar
 from hil.sim.sensors import SensorSet
@@ -37,7 +37,9 @@ from hil.sim.sensors import SensorSet
 # ONSET_FORCE_N (so the ramp has something to ramp), at ONSET_MAX at the latest.
 ONSET_MIN, ONSET_FORCE_N, ONSET_MAX = 60, 250.0, 400
 TAIL = 30            # periods after the expected return to ACTIVE (three EcuStatus reports)
-WATCHDOG_MS = 400    # the ECU's silence timeout here: well above the emulated bench's pauses
+# The ECU's silence watchdog in the kinds about silence: well above the pauses of a lock-step
+# bench in a busy emulated VM. The other kinds keep the lock-step default (a pause is no fault).
+WATCHDOG_MS = 1000
 ANSWER_TIMEOUT_S = 1.0
 DEAD_WAIT_S = 0.02   # answer wait while no ECU process exists
 SCENARIO = "class-b-30"
@@ -61,8 +63,10 @@ def select(names: str | None) -> list[FaultKind]:
 class _Bench:
     """The bus side of one run: the link (bench node), a second node, the ECU process."""
 
-    def __init__(self, iface: str, log_path: Path, ecu_log: Path, binary: Path):
+    def __init__(self, iface: str, log_path: Path, ecu_log: Path, binary: Path,
+                 watchdog_ms: int):
         self.iface, self.binary, self.ecu_log = iface, binary, ecu_log
+        self.watchdog_ms = watchdog_ms
         db = load_protocol()
         self.link = FirmwareLink(open_bus(iface, db), iface, can.Logger(str(log_path)), db=db)
         # Another node: sends only, receives nothing (a filter no frame matches).
@@ -77,7 +81,7 @@ class _Bench:
     def start_ecu(self) -> None:
         self.starts += 1
         log = self.ecu_log.with_name(f"{self.ecu_log.stem}-{self.starts}{self.ecu_log.suffix}")
-        self.ecu = EcuProcess(self.iface, log_path=log, timeout_ms=WATCHDOG_MS,
+        self.ecu = EcuProcess(self.iface, log_path=log, timeout_ms=self.watchdog_ms,
                               binary=self.binary).start()
 
     def kill_ecu(self) -> None:
@@ -90,10 +94,10 @@ class _Bench:
             self.exits.append(self.ecu.stop(check=False))
             self.ecu = None
 
-    def send(self, frame: Frame) -> None:
+    def send(self, frame: Frame) -> float:
+        """Put ``frame`` on the bus from its node; the wall-clock send time."""
         if frame.node == "bench" and frame.answered:
-            self.link.send_payload(frame.data)
-            return
+            return self.link.send_payload(frame.data)
         msg = can.Message(arbitration_id=frame.can_id, data=frame.data,
                           is_extended_id=frame.extended, is_remote_frame=frame.remote,
                           dlc=0 if frame.remote else len(frame.data), timestamp=time.time(),
@@ -103,9 +107,11 @@ class _Bench:
         except can.CanError as exc:
             raise BusError(f"{self.iface}: sending {frame.can_id:#x} failed: {exc}") from exc
         self.link.log_writer.on_message_received(msg)
+        return msg.timestamp
 
-    def answers(self, expected: int, timeout_s: float) -> list:
-        """Accepted ForceCmd replies until ``expected`` ForceCmd frames arrived or time is up."""
+    def answers(self, expected: int, timeout_s: float) -> tuple[list, int]:
+        """Accepted ForceCmd replies until ``expected`` ForceCmd frames arrived or time is up,
+        and the number the bench's E2E check refused."""
         base = self.link.counts["received"]
         deadline = time.monotonic() + timeout_s
         replies = []
@@ -113,10 +119,12 @@ class _Bench:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 break
-            reply = self.link.receive(remaining)
+            # Short waits: receive() only returns on an accepted ForceCmd, so after a refused
+            # last one it would sit out the whole timeout.
+            reply = self.link.receive(min(remaining, 0.05))
             if reply is not None:
                 replies.append(reply)
-        return replies
+        return replies, self.link.counts["received"] - base - len(replies)
 
     def ip_link(self, state: str) -> None:
         done = subprocess.run(["ip", "link", "set", state, self.iface], capture_output=True,
@@ -159,18 +167,19 @@ def _match(sent: list[Delivered], replies: list) -> None:
 
 
 def _wait_silently(bench: _Bench, record: Record, seconds: float, since: float) -> None:
-    """Listen without sending for ``seconds``; note when a FAILSAFE EcuStatus arrives."""
+    """Listen without sending for ``seconds``; note when a FAILSAFE EcuStatus arrived (kernel
+    receive time) after the last frame sent at ``since`` (wall clock)."""
     end = time.monotonic() + seconds
     while (left := end - time.monotonic()) > 0:
         seen = bench.link.last_status
         try:
-            bench.link.receive(min(left, 0.005))
+            bench.link.receive(min(left, 0.05))
         except BusError:  # the interface is down: our socket reports it; keep listening
             time.sleep(min(left, 0.005))
         status = bench.link.last_status
         if status is not seen and status is not None and status.mode == "FAILSAFE" \
                 and record.silence_detect_s is None:
-            record.silence_detect_s = time.monotonic() - since
+            record.silence_detect_s = bench.link.last_status_at - since
 
 
 def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir: Path, *,
@@ -183,9 +192,10 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
     noise = sensors.noise(most, seed)
     plant = QuarterCar(vehicle)
     record = Record(onset=ONSET_MAX, periods=most)
-    bench = _Bench(iface, out_dir / f"{kind.name}.log", out_dir / f"{kind.name}.ecu.log", binary)
+    bench = _Bench(iface, out_dir / f"{kind.name}.log", out_dir / f"{kind.name}.ecu.log", binary,
+                   WATCHDOG_MS if kind.watchdog else LOCKSTEP_ECU_TIMEOUT_MS)
     inj = Injector(kind, bench.link.sender, seed=seed)
-    u, restart, last_send = 0.0, False, time.monotonic()
+    u, restart, last_send = 0.0, False, time.time()
     silent_s = 1.5 * WATCHDOG_MS / 1000 / kind.span if kind.watchdog else 0.0
     k = 0
     try:
@@ -210,16 +220,16 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
             frames = inj.frames(k, bench.link.encode_sensor(defl, acc), (defl_raw, acc_raw))
             sent = []
             for frame in frames:
-                bench.send(frame)
+                last_send = bench.send(frame)
                 if frame.answered:
                     sent.append(Delivered(k, frame, restart=restart))
                     restart = False
-            if frames:
-                last_send = time.monotonic()
             dead = (kind.dead is not None and inj.onset is not None
                     and inj.onset + kind.dead[0] <= k < inj.onset + kind.dead[1]
                     or bench.ecu is not None and not bench.ecu.running())
-            replies = bench.answers(len(sent), DEAD_WAIT_S if dead else ANSWER_TIMEOUT_S)
+            replies, refused = bench.answers(len(sent), DEAD_WAIT_S if dead
+                                             else ANSWER_TIMEOUT_S)
+            record.refused += refused
             _match(sent, replies)
             record.delivered += sent
             if silent_s and not frames:
@@ -266,7 +276,8 @@ def run_matrix(kinds: list[FaultKind], iface: str, vehicle: Vehicle, fixed: dict
     judged = [r for r in results if not r["informational"]]
     summary = {
         "scenario": SCENARIO, "seed": seed, "iface": iface, "ecu_mode": "triggered",
-        "watchdog_ms": WATCHDOG_MS, "period_s": vehicle.dt,
+        "watchdog_ms": {"silence_kinds": WATCHDOG_MS, "others": LOCKSTEP_ECU_TIMEOUT_MS},
+        "period_s": vehicle.dt,
         "onset": {"min_period": ONSET_MIN, "force_N": ONSET_FORCE_N, "max_period": ONSET_MAX},
         "vehicle": {"file": str(vehicle.path), "sha256": vehicle.sha256},
         "kinds_tried": len(judged), "kinds_passed": sum(r["passed"] for r in judged),

@@ -34,6 +34,7 @@ FLOOD_PER_PERIOD = 10
 RAMP_TIME_S = 0.020
 RECOVERY_PERIODS = 50
 MAX_DETECTION_PERIODS = 3
+WATCHDOG_POLL_S = 0.005  # the Linux ECU checks its watchdog every 5 ms in triggered mode
 OVERRUN_FLAG = "loop_overrun"  # the ECU's own step time on a shared emulated CPU, not a fault
 
 
@@ -307,16 +308,22 @@ class Record:
     delivered: list[Delivered] = field(default_factory=list)
     statuses: list[tuple[int, dict]] = field(default_factory=list)
     silence_detect_s: float | None = None  # watchdog: last frame -> FAILSAFE EcuStatus (wall)
+    refused: int = 0  # ForceCmd the bench's (the actuator's) E2E check refused
     bench_e2e_errors: int = 0
     ecu_exit: list[int] = field(default_factory=list)
 
 
 def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
-    """Walk the answers with the model of the module docstring; return the phases found."""
+    """Walk the answers with the model of the module docstring.
+
+    Returns the violations, the number of answers compared, and every fail-safe episode as
+    ``{"start", "zero", "back", "steps"}`` (indices into ``record.delivered``: first ramped
+    answer, first zero, first answer of the reset controller; the ramp's steps, raw).
+    """
     twin = E2EReceiver(SENSOR_ID)
     phase, prev, held = "active", None, None
-    out = {"violations": [], "ramp_start": None, "zero_at": None, "back_at": None,
-           "ramp_steps": [], "compared": 0, "restart_at": None}
+    out = {"violations": [], "episodes": [], "compared": 0, "restart_at": None,
+           "restart_back": None}
     for n, d in enumerate(record.delivered):
         f = d.frame
         if d.restart:
@@ -336,22 +343,20 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
                 continue
             out["compared"] += 1
             if d.answer == predicted:
-                if out["restart_at"] is not None and out["back_at"] is None:
-                    out["back_at"] = n  # the restarted ECU's controller answers
+                if out["restart_at"] is not None and out["restart_back"] is None:
+                    out["restart_back"] = n  # the restarted ECU's controller answers
             elif prev is not None and d.answer == toward_zero(prev, ramp_step):
                 phase = "ramp"
                 twin.reset()  # the firmware re-synchronises its receiver on entering FAILSAFE
-                if out["ramp_start"] is None:
-                    out["ramp_start"] = n
-                    out["ramp_steps"].append(abs(d.answer - prev))
-                    if d.answer == 0:
-                        out["zero_at"] = n
+                out["episodes"].append({"start": n, "zero": n if d.answer == 0 else None,
+                                        "back": None, "steps": [abs(d.answer - prev)]})
             else:
                 what = ("a frame not to be used changed the force as if good" if not f.good
                         else "force differs from the controller")
                 out["violations"].append(f"period {d.period}: {what} (ECU {d.answer}, "
                                          f"model {predicted}, from {prev})")
         else:
+            episode = out["episodes"][-1]
             if fresh:
                 held = f.y
             if d.answer is None:
@@ -359,17 +364,15 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
                 continue
             out["compared"] += 1
             if prev is not None and d.answer == toward_zero(prev, ramp_step):
-                if out["zero_at"] is None:
-                    out["ramp_steps"].append(abs(d.answer - prev))
-                if d.answer == 0 and out["zero_at"] is None:
-                    out["zero_at"] = n
+                if episode["zero"] is None:
+                    episode["steps"].append(abs(d.answer - prev))
+                    if d.answer == 0:
+                        episode["zero"] = n
             else:
                 controller.reset()
                 predicted = controller.step(*f.y) if fresh else None
                 if d.answer == predicted:
-                    phase = "active"
-                    if out["back_at"] is None:
-                        out["back_at"] = n
+                    phase, episode["back"] = "active", n
                 else:
                     out["violations"].append(f"period {d.period}: neither the ramp nor the reset "
                                              f"controller (ECU {d.answer}, from {prev})")
@@ -394,7 +397,12 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     def period_of(n):
         return None if n is None else dl[n].period
 
-    ramp_p, zero_p, back_p = (period_of(shadow[k]) for k in ("ramp_start", "zero_at", "back_at"))
+    early = [e for e in shadow["episodes"] if dl[e["start"]].period < onset]
+    late = [e for e in shadow["episodes"] if dl[e["start"]].period >= onset]
+    episode = late[0] if late else {"start": None, "zero": None, "back": None, "steps": []}
+    if kind.dead is not None:
+        episode["back"] = shadow["restart_back"]
+    ramp_p, zero_p, back_p = (period_of(episode[k]) for k in ("start", "zero", "back"))
     window = record.applied[onset:(back_p if back_p is not None else record.periods)]
     before = [s for p, s in record.statuses if p < onset]
     after = [s for p, s in record.statuses if p >= onset]
@@ -403,7 +411,7 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     modes = [s["mode"] for s in after]
     flags = sorted({f for s in after for f in s["faults"]} - {OVERRUN_FLAG})
     answered = [d for d in dl if d.frame.answered]
-    lost = sum(1 for d in answered if d.answer is None)
+    lost = sum(1 for d in answered if d.answer is None) - record.refused
     expected_lost = 0
     if kind.dead is not None:
         expected_lost = sum(1 for d in answered if onset + kind.dead[0] <= d.period
@@ -417,10 +425,12 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                                    else round(1e3 * record.silence_detect_s, 1)),
         "force_at_onset_N": round(record.applied[onset - 1], 1) if onset > 0 else 0.0,
         "max_abs_force_N": round(max((abs(f) for f in window), default=0.0), 1),
-        "ramp_max_step_N": (round(max(shadow["ramp_steps"]) * force_scale, 1)
-                            if shadow["ramp_steps"] else None),
+        "ramp_max_step_N": (round(max(episode["steps"]) * force_scale, 1)
+                            if episode["steps"] else None),
         "ramp_periods": (None if ramp_p is None or zero_p is None
-                         else shadow["zero_at"] - shadow["ramp_start"] + 1),
+                         else episode["zero"] - episode["start"] + 1),
+        "failsafe_episodes": len(late),
+        "failsafe_before_onset": len(early),
         "recovery_periods": (None if back_p is None
                              else back_p - (onset + kind.dead[1] if kind.dead else end) + 1),
         "status_modes": sorted(set(modes), key=modes.index),
@@ -432,12 +442,14 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                           else None),
         "frames_not_delivered": kind.not_delivered,
         "frames_lost": lost,
+        "force_cmds_refused": record.refused,
         "bench_e2e_errors": record.bench_e2e_errors,
         "answers_checked": shadow["compared"],
         "ecu_exit": record.ecu_exit,
         "violations": shadow["violations"],
     }
     checks = {
+        "no_failsafe_before_onset": not early,
         "force_within_limit": all(abs(a) <= force_limit_raw for a in answers)
         and all(abs(f) <= fmax + 1e-9 for f in record.applied),
         "no_bad_frame_used": not any("as if good" in v for v in shadow["violations"]),
@@ -452,6 +464,7 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     if kind.missed is not None:
         checks["missed_as_expected"] = measured["missed_frames"] == kind.missed
     if kind.failsafe:
+        checks["one_failsafe"] = len(late) == 1
         checks["failsafe_flag"] = kind.flag in flags and (
             "FAILSAFE" in modes or "RECOVERY" in modes)
         checks["ramp_to_zero_in_20ms"] = (measured["ramp_periods"] is not None
@@ -459,15 +472,18 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                                           <= RAMP_TIME_S + 1e-9)
         checks["recovery_after_50"] = measured["recovery_periods"] == RECOVERY_PERIODS
         if kind.watchdog:
-            checks["watchdog_in_time"] = (record.silence_detect_s is None
-                                          or record.silence_detect_s <= watchdog_s + 0.005
-                                          + MAX_DETECTION_PERIODS * period_s)
+            # With the interface down the ECU's EcuStatus cannot reach the bus; the ramp on
+            # the first frames after it shows the fail-safe instead.
+            limit = watchdog_s + WATCHDOG_POLL_S + MAX_DETECTION_PERIODS * period_s
+            checks["watchdog_in_time"] = (record.silence_detect_s <= limit
+                                          if record.silence_detect_s is not None
+                                          else "down" in kind.actions.values())
         else:
             checks["failsafe_within_3_periods"] = (
                 measured["time_to_failsafe_periods"] is not None
                 and 0 <= measured["time_to_failsafe_periods"] <= MAX_DETECTION_PERIODS)
     else:
-        checks["no_failsafe"] = ramp_p is None and "FAILSAFE" not in modes
+        checks["no_failsafe"] = not late and "FAILSAFE" not in modes
         if kind.dead is not None:
             # The actuator's E2E check may refuse the new ECU's first ForceCmd: its counter
             # restarts at 0, which is WRONG_SEQUENCE unless it happens to follow on.

@@ -148,6 +148,7 @@ class FirmwareLink:
         self.counts = {"sent": 0, "received": 0, "lost": 0, "e2e_errors": 0,
                        "status_received": 0, "stale": 0}
         self.last_status: EcuStatusReport | None = None
+        self.last_status_at: float | None = None  # its kernel receive time (s, epoch)
         self.force_N = 0.0
         self._closed = False
         # real-time bookkeeping
@@ -185,6 +186,7 @@ class FirmwareLink:
 
     def _take_status(self, msg: can.Message) -> None:
         self.counts["status_received"] += 1
+        self.last_status_at = msg.timestamp
         status = self.status_rx.check(msg.data)
         if not status.accepted:
             self.counts["e2e_errors"] += 1

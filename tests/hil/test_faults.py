@@ -122,6 +122,8 @@ def ecu_answers(kind, out, *, recovery=RECOVERY_PERIODS, ramp_step=750, use_bad=
     mode, good_run = "active", 0
     for d in delivered:
         f = d.frame
+        if kind.watchdog and mode == "active" and d.period >= first_clean and good_run == 0:
+            mode = "failsafe"  # the watchdog tripped in the silence before this frame
         if mode == "active" and trip_period is not None and d.period == trip_period \
                 and d is [x for x in delivered if x.period == trip_period][-1]:
             mode = "failsafe"
@@ -234,3 +236,22 @@ def test_selection_table_and_cli_errors(capsys):
     table = format_table({"results": [result]})
     assert table.splitlines()[2].startswith("| crc-burst | 0 |")
     assert table.rstrip().endswith("| pass |")
+
+
+def test_watchdog_kinds_judged_on_the_silence_and_the_ramp_after_it():
+    kind = KINDS["stall"]
+    periods = ONSET + kind.span + RECOVERY_PERIODS + 10
+    out, _ = stream(kind, periods)
+    out = [(p, f if p >= ONSET or not f.good else f.__class__(f.data, (300 + p, 0)))
+           for p, f in out]
+    rec = record_for(kind, ecu_answers(kind, out), periods)
+    rec.silence_detect_s = 0.4051
+    result = run_judge(kind, rec)
+    assert result["passed"], result["checks"]
+    assert result["measured"]["recovery_periods"] == RECOVERY_PERIODS
+    rec.silence_detect_s = 0.5
+    assert not run_judge(kind, rec)["checks"]["watchdog_in_time"]
+    rec.silence_detect_s = None  # no FAILSAFE report although the bus was up
+    assert not run_judge(kind, rec)["checks"]["watchdog_in_time"]
+    down = KINDS["iface-down-up"]  # there the report cannot reach the bus
+    assert run_judge(down, record_for(down, ecu_answers(down, out), periods))["passed"]
