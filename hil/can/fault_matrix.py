@@ -159,8 +159,7 @@ def _match(sent: list[Delivered], replies: list) -> None:
     at = 0
     for reply in replies:
         for j in range(at, len(pending)):
-            if (pending[j].frame.data[1] & 0x0F if len(pending[j].frame.data) > 1 else 0) \
-                    == reply.echo:
+            if pending[j].frame.data[1] & 0x0F == reply.echo:  # the ECU echoes this nibble
                 pending[j].answer = reply.force_raw
                 at = j + 1
                 break

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from hil.can.e2e import E2EReceiver, E2ESender
 
@@ -61,7 +61,7 @@ class Frame:
 
     def bad(self, **changes) -> Frame:
         """This frame marked as not to be used, with ``changes`` (dataclass fields) applied."""
-        return Frame(**{**self.__dict__, "good": False, **changes})
+        return replace(self, good=False, **changes)
 
 
 def corrupt(data: bytes, byte: int = 3, bit: int = 2) -> bytes:
@@ -71,7 +71,8 @@ def corrupt(data: bytes, byte: int = 3, bit: int = 2) -> bytes:
     return bytes(out)
 
 
-POISON = bytes([0, 0, 0xA0, 0x0F, 0x80, 0x4B, 0, 0])  # in-range extremes: 0.04 m, 38.6 m/s²
+# A sample far from the road's, inside the DBC range (only E2E can refuse it): 0.04 m, 38.7 m/s².
+POISON = bytes([0, 0, 0xA0, 0x0F, 0x80, 0x4B, 0, 0])
 
 
 @dataclass(frozen=True)
