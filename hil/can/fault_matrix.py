@@ -288,6 +288,13 @@ def run_matrix(kinds: list[FaultKind], iface: str, vehicle: Vehicle, fixed: dict
     return summary
 
 
+def format_kinds(kinds: list[FaultKind]) -> str:
+    """What each kind injects and the reaction the firmware's rules expect (Markdown)."""
+    lines = ["| kind | injected | expected reaction |", "| --- | --- | --- |"]
+    lines += [f"| {k.name} | {k.injected} | {k.expected} |" for k in kinds]
+    return "\n".join(lines)
+
+
 def format_table(summary: dict) -> str:
     """The matrix as a Markdown table (docs/bench.md)."""
     head = ("| kind | fail-safe after (periods) | max abs F (N) | ramp (max step N / periods) "
@@ -301,8 +308,9 @@ def format_table(summary: dict) -> str:
               else str(m["time_to_failsafe_periods"]))
         ramp = "-" if m["ramp_periods"] is None else f"{m['ramp_max_step_N']} / {m['ramp_periods']}"
         rec = "-" if m["recovery_periods"] is None else str(m["recovery_periods"])
-        verdict = ("info" if r["informational"] else "pass" if r["passed"] else
-                   "FAIL: " + ", ".join(k for k, ok in r["checks"].items() if not ok))
+        failed = ", ".join(k for k, ok in r["checks"].items() if not ok)
+        verdict = (f"info ({failed or 'all checks held'})" if r["informational"]
+                   else "pass" if r["passed"] else f"FAIL: {failed}")
         lines.append(f"| {r['kind']} | {fs} | {m['max_abs_force_N']} | {ramp} | {rec} | "
                      f"{m['frames_lost']} / {m['frames_not_delivered']} | "
                      f"{m['rejected_frames'] if m['rejected_frames'] is not None else '-'} | "

@@ -404,7 +404,8 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     if kind.dead is not None:
         episode["back"] = shadow["restart_back"]
     ramp_p, zero_p, back_p = (period_of(episode[k]) for k in ("start", "zero", "back"))
-    window = record.applied[onset:(back_p if back_p is not None else record.periods)]
+    # During the fault: from the onset to the return to ACTIVE, or over the fault's span.
+    window = record.applied[onset:(back_p if back_p is not None else end)]
     before = [s for p, s in record.statuses if p < onset]
     after = [s for p, s in record.statuses if p >= onset]
     base = before[-1] if before else None

@@ -172,6 +172,7 @@ def interface_down(ecu: Path, iface: str, c: Checks) -> None:
     c.check("interface removed while running -> exit 3",
             proc.returncode == 3 and f"interface {spare} failed" in err,
             f"exit {proc.returncode}: {err}")
+    subprocess.run(["ip", "link", "set", "down", iface], check=True)
     result = subprocess.run([str(ecu), "--iface", iface], capture_output=True, text=True,
                             timeout=5)
     subprocess.run(["ip", "link", "set", "up", iface], check=True)
