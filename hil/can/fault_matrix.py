@@ -38,8 +38,9 @@ from hil.sim.sensors import SensorSet
 ONSET_MIN, ONSET_FORCE_N, ONSET_MAX = 60, 250.0, 400
 TAIL = 30            # periods after the expected return to ACTIVE (three EcuStatus reports)
 # The ECU's silence watchdog in the kinds about silence: well above the pauses of a lock-step
-# bench in a busy emulated VM. The other kinds keep the lock-step default (a pause is no fault).
-WATCHDOG_MS = 1000
+# bench in a busy emulated VM (up to 1 s seen on a loaded host). The other kinds keep the
+# lock-step default (a pause is no fault).
+WATCHDOG_MS = 3000
 ANSWER_TIMEOUT_S = 1.0
 DEAD_WAIT_S = 0.02   # answer wait while no ECU process exists
 SCENARIO = "class-b-30"
