@@ -41,7 +41,7 @@ TAIL = 30            # periods after the expected return to ACTIVE (three EcuSta
 # bench in a busy emulated VM (up to 1 s seen on a loaded host). The other kinds keep the
 # lock-step default (a pause is no fault).
 WATCHDOG_MS = 3000
-ANSWER_TIMEOUT_S = 1.0
+ANSWER_TIMEOUT_S = 5.0  # a loaded emulated VM answers late, not never
 DEAD_WAIT_S = 0.02   # answer wait while no ECU process exists
 SCENARIO = "class-b-30"
 
