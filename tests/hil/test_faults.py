@@ -255,3 +255,16 @@ def test_watchdog_kinds_judged_on_the_silence_and_the_ramp_after_it():
     assert not run_judge(kind, rec)["checks"]["watchdog_in_time"]
     down = KINDS["iface-down-up"]  # there the report cannot reach the bus
     assert run_judge(down, record_for(down, ecu_answers(down, out), periods))["passed"]
+
+
+def test_a_failsafe_before_the_fault_fails_the_kind():
+    kind = KINDS["crc-single"]
+    periods = ONSET + 30
+    out, _ = stream(kind, periods)
+    delivered = ecu_answers(kind, out)
+    early = delivered[ONSET - 5]
+    early.answer = toward_zero(delivered[ONSET - 6].answer, 750)  # a spurious ramp step
+    result = run_judge(kind, record_for(kind, delivered, periods))
+    assert result["measured"]["failsafe_before_onset"] == 1
+    assert not result["checks"]["no_failsafe_before_onset"]
+    assert not result["passed"]
