@@ -29,6 +29,9 @@ help:
 	@echo "make bench       speed and size figures into build/bench/results.json"
 	@echo "make report      docs/results.md, its figures and README's results table"
 	@echo "make report-check fail when docs/results.md or README's results table is stale"
+	@echo "make robust      every car of the uncertainty box (in-process, firmware over CAN on a subset)"
+	@echo "make faults      the fault-injection matrix against the ECU on the bus"
+	@echo "make fuzz        libFuzzer on the ECU's frame input (>= 10 million executions)"
 
 # Debian packages (compilers, QEMU, a kernel with vcan, can-utils): installed when missing.
 system-deps:

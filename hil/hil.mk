@@ -37,3 +37,10 @@ bench-hil: $(VENV_STAMP) firmware
 # in-process, the firmware over CAN on nominal + 4 corners in ONE VM; build/hil/robust/.
 robust: $(VENV_STAMP) firmware design-json
 	$(PY) -m hil robust --vehicle $(VEHICLE) --bus $(HIL_BUS)
+
+# The fault-injection matrix against the compiled ECU on the bus (one VM here), docs/bench.md:
+# build/hil/faults/summary.json. FAULT_KINDS=a,b runs some (`python -m hil faults --kinds list`).
+FAULT_KINDS ?=
+.PHONY: fault faults
+fault faults: $(VENV_STAMP) firmware design-json
+	$(PY) -m hil faults --vehicle $(VEHICLE) --bus $(HIL_BUS) $(if $(FAULT_KINDS),--kinds $(FAULT_KINDS))
