@@ -5,6 +5,9 @@
 FW_GEN_DIR   ?= firmware/generated
 FW_CC        ?= gcc
 FW_WARN      := -std=c99 -Wall -Wextra -Wconversion -Werror
+# -O2, and loops of constant trip count (ctrl_step on the generated tables' dimensions) completely
+# unrolled into straight multiply-accumulates.
+FW_OPT       := -O2 -fpeel-loops --param max-completely-peeled-insns=1000
 FW_SAN       := -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 # |fixed - float| force allowed on the golden runs (N): by default the bound codegen proves for the
 # tables (summary.json error_bound_N.total); FW_FLOAT_BOUND_N=x overrides it.
@@ -12,7 +15,7 @@ FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
 FW_FLOAT_BOUND_N ?= $$($(PY) tests/firmware/float_bound.py $(FW_SUMMARY_JSON))
 FW_GOLDEN_CSVS = $(BUILD)/codegen/golden/*.csv
 
-FW_CORE_SRC  := $(addprefix firmware/core/,fixedpoint.c controller.c e2e.c supervisor.c ecu.c)
+FW_CORE_SRC  := $(addprefix firmware/core/,controller.c e2e.c supervisor.c ecu.c)
 FW_CORE_HDR  := $(wildcard firmware/core/*.h)
 FW_GEN_SRC    = $(FW_GEN_DIR)/controller_tables.c
 FW_CODEC_SRC  = $(FW_GEN_DIR)/suspension.c
@@ -55,14 +58,14 @@ FW_TEST_DEPS = $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR) $(FW_TEST_SRC) $(FW_T
 FW_TEST_SRCS = $(FW_CORE_SRC) $(FW_TEST_SRC) $(FW_GEN_SRC) $(FW_CODEC_SRC)
 
 $(FW_OUT)/suspension-ecu: $(FW_PORT_DEPS)
-	$(call fw_link,$@,-O2 $(FW_PORT_FLAGS),$(FW_PORT_SRCS))
+	$(call fw_link,$@,$(FW_OPT) $(FW_PORT_FLAGS),$(FW_PORT_SRCS))
 
 # The executable under the sanitizers, for its command-line and interface error paths.
 $(FW_OUT)/tests/suspension-ecu-san: $(FW_PORT_DEPS)
 	$(call fw_link,$@,$(FW_SAN) $(FW_PORT_FLAGS),$(FW_PORT_SRCS))
 
 $(FW_OUT)/tests/fw-tests: $(FW_TEST_DEPS)
-	$(call fw_link,$@,-O2 $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
+	$(call fw_link,$@,$(FW_OPT) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
 
 $(FW_OUT)/tests/fw-tests-san: $(FW_TEST_DEPS)
 	$(call fw_link,$@,$(FW_SAN) $(FW_TEST_FLAGS),$(FW_TEST_SRCS))
@@ -81,14 +84,14 @@ test-firmware: golden design-json $(FW_OUT)/tests/fw-tests $(FW_OUT)/tests/fw-te
 
 FW_BENCH_SRC := $(addprefix tests/firmware/,bench_main.c mock_hal.c frames.c)
 $(FW_OUT)/bench/fw-bench: $(FW_ALL_GEN) $(FW_BENCH_SRC) $(FW_TEST_HDR) $(FW_CORE_SRC) $(FW_CORE_HDR)
-	$(call fw_link,$@,-O2 -g $(FW_TEST_FLAGS),$(FW_BENCH_SRC) $(FW_CORE_SRC) $(FW_GEN_SRC) \
+	$(call fw_link,$@,$(FW_OPT) -g $(FW_TEST_FLAGS),$(FW_BENCH_SRC) $(FW_CORE_SRC) $(FW_GEN_SRC) \
 	    $(FW_CODEC_SRC))
 
 # Call graphs with frame sizes of the core and the codec as built for the executable (-O2).
 FW_STACK_DIR = $(FW_OUT)/bench/stack
 $(FW_STACK_DIR)/.done: $(FW_ALL_GEN) $(FW_CORE_SRC) $(FW_CORE_HDR)
 	@rm -rf $(FW_STACK_DIR) && mkdir -p $(FW_STACK_DIR)
-	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) -O2 -fcallgraph-info=su \
+	cd $(FW_STACK_DIR) && $(FW_CC) $(FW_WARN) $(FW_OPT) -fcallgraph-info=su \
 	    -I$(CURDIR)/firmware/core -I$(abspath $(FW_GEN_DIR)) \
 	    -c $(abspath $(FW_CORE_SRC) $(FW_CODEC_SRC))
 	@touch $@

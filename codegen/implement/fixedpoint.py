@@ -165,6 +165,14 @@ class FixedController:
                 raise OverflowError(f"{what}: partial sum {acc} exceeds the proven bound {bound}")
         return acc
 
+    @staticmethod
+    def _check_rounding(acc: int, shift: int, bound: int, what: str) -> None:
+        """``acc + 2^(shift−1)`` within ``bound``: the C forms it in int64 (rshr's precondition)."""
+        half = (1 << (shift - 1)) if shift else 0
+        if abs(acc + half) > bound:
+            raise OverflowError(f"{what}: rounding sum {acc + half} exceeds the proven bound "
+                                f"{bound}")
+
     def step(self, defl_raw: int, acc_raw: int) -> int:
         """One control period: raw sensor counts in, raw force count out."""
         t = self.tables
@@ -174,15 +182,14 @@ class FixedController:
                 raise ValueError(f"{name}: must be an int16 count, got {value}")
         v = (*self.x, *y)
         acc = self._dot(t.out_coef, v, self._out_acc_bound, "out_acc")
+        self._check_rounding(acc, t.out_shift, self._out_acc_bound, "out_acc")
         u_unsat = sat32(rshr(acc, t.out_shift))
         u = min(max(u_unsat, -t.force_limit_raw), t.force_limit_raw)
         w = (*v, u)
         new_x = []
         for i, (row, shift) in enumerate(zip(t.state_coef, t.state_shift, strict=True)):
             acc_i = self._dot(row, w, self._state_acc_bound[i], f"state_acc[{i}]")
-            half = (1 << (shift - 1)) if shift else 0
-            if abs(acc_i + half) > self._state_acc_bound[i]:
-                raise OverflowError(f"state_acc[{i}]: rounding sum exceeds the proven bound")
+            self._check_rounding(acc_i, shift, self._state_acc_bound[i], f"state_acc[{i}]")
             xi = rshr(acc_i, shift)
             if abs(xi) > self._state_bound[i]:
                 raise OverflowError(f"x[{i}] = {xi} exceeds the proven bound "

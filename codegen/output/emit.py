@@ -74,6 +74,9 @@ def controller_tables(result: Result) -> tuple[str, str]:
 #define CTRL_NY {t.ny}
 #define CTRL_SAMPLE_PERIOD_US {period_us}
 #define CTRL_FORCE_LIMIT_RAW {t.force_limit_raw}
+/* The shifts of ctrl_tables as constants: ctrl_step() specialises its step to them. */
+#define CTRL_OUT_SHIFT {t.out_shift}
+#define CTRL_STATE_SHIFTS {{{", ".join(str(s) for s in t.state_shift)}}}
 
 extern const ctrl_tables_t ctrl_tables;
 
@@ -103,15 +106,13 @@ static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {{
 {chr(10).join(_rows(row, width) for row in t.state_coef)}
 }};
 
-static const uint8_t state_shift[CTRL_NX] = {{
-{_rows(t.state_shift, 16)}
-}};
+static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;
 
 const ctrl_tables_t ctrl_tables = {{
     .nx = CTRL_NX,
     .ny = CTRL_NY,
     .out_coef = out_coef,
-    .out_shift = {t.out_shift},
+    .out_shift = CTRL_OUT_SHIFT,
     .state_coef = state_coef,
     .state_shift = state_shift,
     .force_limit_raw = CTRL_FORCE_LIMIT_RAW,

@@ -30,15 +30,13 @@ static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
     14662, 26051, 9897, -19952, -17886, 559, 1474843, 69182447, 1669984431,
 };
 
-static const uint8_t state_shift[CTRL_NX] = {
-    30, 30, 18, 20, 26, 16,
-};
+static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;
 
 const ctrl_tables_t ctrl_tables = {
     .nx = CTRL_NX,
     .ny = CTRL_NY,
     .out_coef = out_coef,
-    .out_shift = 30,
+    .out_shift = CTRL_OUT_SHIFT,
     .state_coef = state_coef,
     .state_shift = state_shift,
     .force_limit_raw = CTRL_FORCE_LIMIT_RAW,

@@ -16,6 +16,9 @@
 #define CTRL_NY 2
 #define CTRL_SAMPLE_PERIOD_US 1000
 #define CTRL_FORCE_LIMIT_RAW 15000
+/* The shifts of ctrl_tables as constants: ctrl_step() specialises its step to them. */
+#define CTRL_OUT_SHIFT 30
+#define CTRL_STATE_SHIFTS {30, 30, 18, 20, 26, 16}
 
 extern const ctrl_tables_t ctrl_tables;
 

@@ -159,6 +159,12 @@ static void test_invalid_tables_are_rejected(void)
     CHECK(!ctrl_tables_valid(&heavy_state)); /* row 1: 3 * (2^31 - 1) * 2^31 >= 2^63 */
     const ctrl_tables_t inputs_only = {1, 2, heavy_out + 2, 0, heavy_row, shifts, 15000};
     CHECK(ctrl_tables_valid(&inputs_only)); /* input and force terms are only 2^31 * 2^15 */
+    /* the rounding constant counts too: 2 (2^31 - 1) 2^31 + 2^(shift-1) reaches 2^63 at shift 33 */
+    static const int32_t two_heavy[4] = {INT32_MAX, INT32_MAX, 0, 0};
+    ctrl_tables_t rounding = {2, 2, two_heavy, 32, zeros, shifts, 15000};
+    CHECK(ctrl_tables_valid(&rounding));
+    rounding.out_shift = 33;
+    CHECK(!ctrl_tables_valid(&rounding));
 }
 
 void run_controller_tests(void)

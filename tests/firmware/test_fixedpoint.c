@@ -1,92 +1,106 @@
-/* rshr / sat32 / clamp at every edge, and rshr against an exact 128-bit reference. */
+/* rshr_sat32 / clamp at every edge, and rshr_sat32 against an exact 128-bit reference. */
 #include <stdint.h>
 
 #include "fixedpoint.h"
 #include "testing.h"
 
-/* floor((a + 2^(s-1)) / 2^s) in exact 128-bit arithmetic (GCC/Clang host only). */
-static int64_t reference_rshr(int64_t a, unsigned s)
+/* sat32(floor((a + 2^(s-1)) / 2^s)) in exact 128-bit arithmetic (GCC/Clang host only). */
+static int32_t reference(int64_t a, unsigned s)
 {
-    if (s == 0u) {
-        return a;
+    __int128 q = a;
+    if (s > 0u) {
+        const __int128 num = (__int128)a + ((__int128)1 << (s - 1u));
+        const __int128 den = (__int128)1 << s;
+        q = num / den; /* C truncates towards zero: correct to the floor */
+        if (num % den != 0 && num < 0) {
+            q -= 1;
+        }
     }
-    const __int128 num = (__int128)a + ((__int128)1 << (s - 1u));
-    const __int128 den = (__int128)1 << s;
-    __int128 q = num / den; /* C truncates towards zero: correct to the floor */
-    if (num % den != 0 && num < 0) {
-        q -= 1;
+    return (q > INT32_MAX) ? INT32_MAX : (q < INT32_MIN) ? INT32_MIN : (int32_t)q;
+}
+
+/* The largest a the precondition a + 2^(s-1) <= INT64_MAX allows. */
+static int64_t largest(unsigned s)
+{
+    return (s == 0u) ? INT64_MAX : INT64_MAX - (INT64_C(1) << (s - 1u));
+}
+
+static void test_shift_zero_saturates_only(void)
+{
+    CHECK_EQ(fixed_rshr_sat32(-7, 0), -7);
+    CHECK_EQ(fixed_rshr_sat32(INT32_MAX, 0), INT32_MAX);
+    CHECK_EQ(fixed_rshr_sat32((int64_t)INT32_MAX + 1, 0), INT32_MAX);
+    CHECK_EQ(fixed_rshr_sat32(INT32_MIN, 0), INT32_MIN);
+    CHECK_EQ(fixed_rshr_sat32((int64_t)INT32_MIN - 1, 0), INT32_MIN);
+    CHECK_EQ(fixed_rshr_sat32(INT64_MIN, 0), INT32_MIN);
+    CHECK_EQ(fixed_rshr_sat32(INT64_MAX, 0), INT32_MAX);
+}
+
+static void test_ties_go_up(void)
+{
+    CHECK_EQ(fixed_rshr_sat32(1, 1), 1);    /* 0.5 -> 1 */
+    CHECK_EQ(fixed_rshr_sat32(-1, 1), 0);   /* -0.5 -> 0 */
+    CHECK_EQ(fixed_rshr_sat32(3, 1), 2);    /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr_sat32(-3, 1), -1);  /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-5, 2), -1);  /* -1.25 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-6, 2), -1);  /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-7, 2), -2);  /* -1.75 -> -2 */
+    CHECK_EQ(fixed_rshr_sat32(6, 2), 2);    /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr_sat32(5, 2), 1);    /* 1.25 -> 1 */
+    CHECK_EQ(fixed_rshr_sat32(-(INT64_C(1) << 40), 41), 0);      /* -0.5 -> 0 (wide path) */
+    CHECK_EQ(fixed_rshr_sat32(-(INT64_C(1) << 40) - 1, 41), -1); /* just below -0.5 */
+}
+
+/* The int32 edges on both sides of the saturation, for the word path (s <= 31) and the wide one. */
+static void test_saturation_edges(void)
+{
+    for (unsigned s = 1; s <= 62u; ++s) {
+        const __int128 one = (__int128)1 << s;
+        const __int128 half = one >> 1;
+        /* a whose rounding is exactly INT32_MAX, INT32_MAX + 1, INT32_MIN, INT32_MIN - 1 */
+        const __int128 edges[] = {(__int128)INT32_MAX * one - half, (__int128)INT32_MAX * one + half - 1,
+                                  (__int128)INT32_MAX * one + half, (__int128)INT32_MIN * one - half,
+                                  (__int128)INT32_MIN * one - half - 1};
+        for (unsigned k = 0; k < sizeof edges / sizeof edges[0]; ++k) {
+            if (edges[k] >= INT64_MIN && edges[k] <= largest(s)) {
+                const int64_t a = (int64_t)edges[k];
+                CHECK_EQ(fixed_rshr_sat32(a, (uint8_t)s), reference(a, s));
+            }
+        }
+        CHECK_EQ(fixed_rshr_sat32(INT64_MIN, (uint8_t)s), reference(INT64_MIN, s));
+        CHECK_EQ(fixed_rshr_sat32(largest(s), (uint8_t)s), reference(largest(s), s));
     }
-    return (int64_t)q;
+    CHECK_EQ(fixed_rshr_sat32(largest(62), 62), 1); /* (2^63 - 1) / 2^62 */
+    CHECK_EQ(fixed_rshr_sat32(INT64_MIN, 62), -2);
+    CHECK_EQ(fixed_rshr_sat32(INT64_MIN, 1), INT32_MIN);
+    CHECK_EQ(fixed_rshr_sat32(largest(31), 31), INT32_MAX);
 }
 
-static void test_rshr_shift_zero_is_identity(void)
-{
-    CHECK_EQ(fixed_rshr(INT64_MIN, 0), INT64_MIN);
-    CHECK_EQ(fixed_rshr(INT64_MAX, 0), INT64_MAX);
-    CHECK_EQ(fixed_rshr(-7, 0), -7);
-}
-
-static void test_rshr_ties_go_up(void)
-{
-    CHECK_EQ(fixed_rshr(1, 1), 1);    /* 0.5 -> 1 */
-    CHECK_EQ(fixed_rshr(-1, 1), 0);   /* -0.5 -> 0 */
-    CHECK_EQ(fixed_rshr(3, 1), 2);    /* 1.5 -> 2 */
-    CHECK_EQ(fixed_rshr(-3, 1), -1);  /* -1.5 -> -1 */
-    CHECK_EQ(fixed_rshr(-5, 2), -1);  /* -1.25 -> -1 */
-    CHECK_EQ(fixed_rshr(-6, 2), -1);  /* -1.5 -> -1 */
-    CHECK_EQ(fixed_rshr(-7, 2), -2);  /* -1.75 -> -2 */
-    CHECK_EQ(fixed_rshr(6, 2), 2);    /* 1.5 -> 2 */
-    CHECK_EQ(fixed_rshr(5, 2), 1);    /* 1.25 -> 1 */
-}
-
-static void test_rshr_extremes(void)
-{
-    CHECK_EQ(fixed_rshr(INT64_MAX, 1), INT64_C(4611686018427387904)); /* 2^62: no overflow */
-    CHECK_EQ(fixed_rshr(INT64_MIN, 1), INT64_MIN / 2);
-    CHECK_EQ(fixed_rshr(INT64_MAX, 62), 2);
-    CHECK_EQ(fixed_rshr(INT64_MIN, 62), -2);
-    CHECK_EQ(fixed_rshr(INT64_MIN + 1, 62), -2);
-    CHECK_EQ(fixed_rshr(-(INT64_C(1) << 61), 62), 0);       /* -0.5 -> 0 */
-    CHECK_EQ(fixed_rshr(-(INT64_C(1) << 61) - 1, 62), -1);  /* just below -0.5 */
-    CHECK_EQ(fixed_rshr((INT64_C(1) << 61) - 1, 62), 0);
-    CHECK_EQ(fixed_rshr(INT64_C(1) << 61, 62), 1);
-    CHECK_EQ(fixed_rshr(12345, 63), fixed_rshr(12345, 62)); /* out-of-contract shift: 62 */
-}
-
-static void test_rshr_matches_exact_reference(void)
+static void test_matches_exact_reference(void)
 {
     uint64_t seed = 0x9E3779B97F4A7C15u;
-    for (unsigned i = 0; i < 200000u; ++i) {
+    for (unsigned i = 0; i < 400000u; ++i) {
         seed ^= seed << 13;
         seed ^= seed >> 7;
         seed ^= seed << 17;
         int64_t a = (int64_t)(seed >> (1u + i % 63u)); /* magnitudes from 2^62 down to 0 */
         a = (i & 1u) ? -a - 1 : a;
-        const unsigned s = i % 63u;
-        if (fixed_rshr(a, (uint8_t)s) != reference_rshr(a, s)) {
-            testing_fail(__FILE__, __LINE__, "rshr(%lld, %u): got %lld, want %lld", (long long)a, s,
-                         (long long)fixed_rshr(a, (uint8_t)s), (long long)reference_rshr(a, s));
+        const unsigned s = (i / 2u) % 63u;
+        if (a > largest(s)) {
+            continue;
+        }
+        if (fixed_rshr_sat32(a, (uint8_t)s) != reference(a, s)) {
+            testing_fail(__FILE__, __LINE__, "rshr_sat32(%lld, %u): got %ld, want %ld", (long long)a,
+                         s, (long)fixed_rshr_sat32(a, (uint8_t)s), (long)reference(a, s));
             return;
         }
     }
     for (unsigned s = 0; s <= 62u; ++s) {
-        const int64_t edges[] = {INT64_MIN, INT64_MIN + 1, -1, 0, 1, INT64_MAX - 1, INT64_MAX};
+        const int64_t edges[] = {INT64_MIN, INT64_MIN + 1, -1, 0, 1, largest(s) - 1, largest(s)};
         for (unsigned k = 0; k < sizeof edges / sizeof edges[0]; ++k) {
-            CHECK_EQ(fixed_rshr(edges[k], (uint8_t)s), reference_rshr(edges[k], s));
+            CHECK_EQ(fixed_rshr_sat32(edges[k], (uint8_t)s), reference(edges[k], s));
         }
     }
-}
-
-static void test_sat32_edges(void)
-{
-    CHECK_EQ(fixed_sat32(0), 0);
-    CHECK_EQ(fixed_sat32(INT32_MAX), INT32_MAX);
-    CHECK_EQ(fixed_sat32((int64_t)INT32_MAX + 1), INT32_MAX);
-    CHECK_EQ(fixed_sat32(INT32_MIN), INT32_MIN);
-    CHECK_EQ(fixed_sat32((int64_t)INT32_MIN - 1), INT32_MIN);
-    CHECK_EQ(fixed_sat32(INT64_MAX), INT32_MAX);
-    CHECK_EQ(fixed_sat32(INT64_MIN), INT32_MIN);
-    CHECK_EQ(fixed_sat32(-123456), -123456);
 }
 
 static void test_clamp_edges(void)
@@ -105,10 +119,9 @@ static void test_clamp_edges(void)
 
 void run_fixedpoint_tests(void)
 {
-    RUN(test_rshr_shift_zero_is_identity);
-    RUN(test_rshr_ties_go_up);
-    RUN(test_rshr_extremes);
-    RUN(test_rshr_matches_exact_reference);
-    RUN(test_sat32_edges);
+    RUN(test_shift_zero_saturates_only);
+    RUN(test_ties_go_up);
+    RUN(test_saturation_edges);
+    RUN(test_matches_exact_reference);
     RUN(test_clamp_edges);
 }

@@ -25,6 +25,10 @@ M4_WARN   := -std=c99 -Wall -Wextra -Wconversion -Werror
 M4_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 M4_CFLAGS := $(M4_ARCH) -Os $(M4_WARN) -ffunction-sections -fdata-sections -g -MMD -MP \
              -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
+# The control step is the hot path: optimised for speed, its loops of constant trip count (the
+# generated tables' dimensions) completely unrolled into SMLALs; the rest for size.
+M4_SPEED_FLAGS := $(FW_OPT)
+$(M4_BUILD)/obj/$(M4_CORE_DIR)/controller.o: M4_CFLAGS += $(M4_SPEED_FLAGS)
 M4_LDFLAGS := $(M4_ARCH) -nostartfiles --specs=nano.specs -Wl,--gc-sections -L$(M4_DIR)
 M4_HOST_CFLAGS := -O2 -g $(M4_WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
                   -MMD -MP -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
