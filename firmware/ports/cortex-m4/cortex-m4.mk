@@ -25,10 +25,6 @@ M4_WARN   := -std=c99 -Wall -Wextra -Wconversion -Werror
 M4_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 M4_CFLAGS := $(M4_ARCH) -Os $(M4_WARN) -ffunction-sections -fdata-sections -g -MMD -MP \
              -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
-# The control step is the hot path: optimised for speed, its loops of constant trip count (the
-# generated tables' dimensions) completely unrolled into SMLALs; the rest for size.
-M4_SPEED_FLAGS := $(FW_OPT)
-$(M4_BUILD)/obj/$(M4_CORE_DIR)/controller.o: M4_CFLAGS += $(M4_SPEED_FLAGS)
 M4_LDFLAGS := $(M4_ARCH) -nostartfiles --specs=nano.specs -Wl,--gc-sections -L$(M4_DIR)
 M4_HOST_CFLAGS := -O2 -g $(M4_WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
                   -MMD -MP -I$(M4_CORE_DIR) -I$(M4_GEN_DIR) -I$(M4_DIR) -Itests/firmware
@@ -45,6 +41,9 @@ endif
 M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(M4_GEN_DIR)/controller_tables.c \
                $(M4_GEN_DIR)/suspension.c
 M4_CORE_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CORE_SRC))
+# The core is the per-frame path: built for speed as on the host (FW_OPT: ctrl_step's loops over
+# the generated tables' dimensions completely unrolled into SMLALs); the port for size.
+$(M4_CORE_OBJ): M4_CFLAGS += $(FW_OPT)
 # main_stm32f407.c is compiled once per run mode (obj/mode-<mode>/); the rest is shared.
 M4_ECU_SRC  := startup.c stm32f407_vectors.c clock_stm32f407.c systick.c tim2_clock.c bxcan.c \
                bxcan_codec.c hal_stm32f407.c
