@@ -1,12 +1,23 @@
 """Speed of the bench's bus link to the firmware, for ``make bench-hil``.
 
-``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU twice:
+``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU, one session
+each, in one process on one bus (so in one VM where there is no host CAN):
 
-- lock-step: ``--steps`` sensor frames as fast as each answer comes back (steps per second);
+- raw echo: ``--steps`` prebuilt, E2E-protected sensor frames sent with python-can, each followed
+  by waiting for its ForceCmd, nothing coded or checked in Python: the floor of any lock-step;
+- lock-step: ``--steps`` sensor frames through the link's per-frame path (encode, E2E, send,
+  receive, decode, check) as fast as each answer comes back;
+- full scenario: ``--steps`` periods of ``class-b-30`` through :func:`hil.sim.run.run_scenario`
+  as ``python -m hil run`` does it where the bus is (road, sensors, plant, trace; the float
+  reference and the plots are the host's work);
 - real time: ``--rt-steps`` frames paced at the vehicle's sample period, with the link's
   sensor-to-force latency (send instant to the kernel receive timestamp of the answer), its
   jitter, the send-instant delay and the late-frame count
   (:meth:`hil.can.link.FirmwareLink.timing`).
+
+``ratios`` relates the three rates, which depend on the machine far less than the rates do:
+full scenario / lock-step (the bench's own cost per step; target >= 0.9) and lock-step / raw echo
+(the link's).
 
 The sensor values are a fixed sweep inside the DBC ranges, so runs compare. Where it ran (host or
 VM, TCG or KVM, kernel) is recorded with the figures: they mean nothing without it.
@@ -23,9 +34,15 @@ import sys
 import time
 from pathlib import Path
 
+import can
+
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, load_vehicle
 from hil.can.ecu_process import DEFAULT_BINARY
 from hil.can.link import firmware_link
+from hil.sim import scenarios
+from hil.sim.run import run_scenario
+
+FULL_SCENARIO = "class-b-30"
 
 
 def sensor_sweep(k: int) -> tuple[float, float]:
@@ -60,11 +77,50 @@ def run(iface: str, steps: int, realtime: bool, period_s: float, log_dir: Path,
             "frames": frames, "timing": timing}
 
 
+def raw_echo(iface: str, steps: int, period_s: float, log_dir: Path, binary: Path) -> dict:
+    """Round trips of prebuilt sensor frames through python-can and the ECU (no coding)."""
+    with firmware_link(iface, log_path=log_dir / "raw-echo.log", period_s=period_s,
+                       binary=binary) as link:
+        sensor_id, force_id = link.sensor_msg.frame_id, link.force_msg.frame_id
+        frames = [can.Message(arbitration_id=sensor_id, is_extended_id=False,
+                              data=link.sender.protect(link.encode_sensor(*sensor_sweep(k))))
+                  for k in range(steps)]
+        bus, timeout = link.bus, link.timeout_s
+        started = time.perf_counter()
+        for k, frame in enumerate(frames):
+            bus.send(frame)
+            while (reply := bus.recv(timeout)) is not None and reply.arbitration_id != force_id:
+                pass
+            if reply is None:
+                raise RuntimeError(f"raw echo: no ForceCmd for sensor frame {k} in {timeout} s")
+        elapsed = time.perf_counter() - started
+    return {"steps": steps, "seconds": elapsed, "round_trips_per_s": steps / elapsed}
+
+
+def full_scenario(iface: str, steps: int, vehicle_path: Path, log_dir: Path,
+                  binary: Path) -> dict:
+    """``steps`` periods of FULL_SCENARIO with the firmware, as a bench run over the bus does."""
+    vehicle = load_vehicle(vehicle_path)
+    scenario = scenarios.build(FULL_SCENARIO, vehicle)
+    with firmware_link(iface, log_path=log_dir / "full-scenario.log", period_s=vehicle.dt,
+                       binary=binary) as link:
+        started = time.perf_counter()
+        result = run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
+                              duration=steps * vehicle.dt, plots=False)
+        elapsed = time.perf_counter() - started
+    frames = result["frames"]
+    if frames["lost"] or frames["e2e_errors"]:
+        raise RuntimeError(f"bus bench: full scenario lost frames or failed E2E: {frames}")
+    return {"scenario": FULL_SCENARIO, "steps": steps, "seconds": elapsed,
+            "steps_per_s": steps / elapsed, "frames": frames}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.bus", description=__doc__.split("\n")[0])
     p.add_argument("--iface", default=os.environ.get("HIL_BUS_IFACE", "vcan0"))
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
-    p.add_argument("--steps", type=int, default=5000, help="lock-step steps (default 5000)")
+    p.add_argument("--steps", type=int, default=5000,
+                   help="steps of the raw echo, the lock-step and the full scenario (default 5000)")
     p.add_argument("--rt-steps", type=int, default=3000, help="real-time steps (default 3000)")
     p.add_argument("--rt-period-ms", type=float, metavar="MS",
                    help="real-time period (default: the vehicle's sample period)")
@@ -82,18 +138,30 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = {
             "part": "hil", "where": where(), "iface": args.iface, "period_s": period_s,
+            "raw_echo": raw_echo(args.iface, args.steps, period_s, log_dir, args.binary),
             "lockstep": run(args.iface, args.steps, False, period_s, log_dir, args.binary),
+            "full_scenario": full_scenario(args.iface, args.steps, args.vehicle, log_dir,
+                                           args.binary),
             "realtime": run(args.iface, args.rt_steps, True, rt_period_s, log_dir, args.binary),
         }
-    except (RuntimeError, OSError) as exc:
+    except (RuntimeError, OSError, ValueError) as exc:
         print(f"python -m bench.bus: {exc}", file=sys.stderr)
         return 1
+    raw, lock, full = (result[k] for k in ("raw_echo", "lockstep", "full_scenario"))
+    result["ratios"] = {
+        "full_scenario_over_lockstep": full["steps_per_s"] / lock["steps_per_s"],
+        "lockstep_over_raw_echo": lock["steps_per_s"] / raw["round_trips_per_s"],
+        "full_scenario_over_raw_echo": full["steps_per_s"] / raw["round_trips_per_s"],
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text(json.dumps(result, indent=2) + "\n")
     os.replace(tmp, args.out)
-    lock, rt = result["lockstep"], result["realtime"]["timing"]
-    print(f"bus bench ({result['where']}): lock-step {lock['steps_per_s']:.0f} steps/s; real time "
+    rt, ratios = result["realtime"]["timing"], result["ratios"]
+    print(f"bus bench ({result['where']}): raw echo {raw['round_trips_per_s']:.0f} round trips/s,"
+          f" lock-step {lock['steps_per_s']:.0f} steps/s, full scenario {full['steps_per_s']:.0f}"
+          f" steps/s (x{ratios['full_scenario_over_lockstep']:.2f} of lock-step, lock-step "
+          f"x{ratios['lockstep_over_raw_echo']:.2f} of raw echo); real time "
           f"latency mean {1e6 * rt['latency_mean_s']:.0f} us, p99 {1e6 * rt['latency_p99_s']:.0f}"
           f" us, jitter (std) {1e6 * rt['latency_jitter_std_s']:.0f} us, late "
           f"{rt['late_frames']}/{rt['steps']} at T = {1e3 * rt['period_s']:g} ms, bench overruns "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from contextlib import ExitStack
@@ -24,7 +25,14 @@ from hil.can import link as can_link
 from hil.sim import scenarios
 from hil.sim.controllers import ALL_CONTROLLERS, DEFAULT_DESIGN, DesignError, load_design
 from hil.sim.road import RoadError
-from hil.sim.run import RunError, add_plots, progress_bar, run_scenario, sample_count
+from hil.sim.run import (
+    RunError,
+    add_plots,
+    progress_bar,
+    run_scenario,
+    sample_count,
+    summary_line,
+)
 from hil.sim.scenarios import Scenario
 from hil.sim.sensors import SensorError, SensorSet
 
@@ -171,7 +179,9 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
     """Run one controller on one scenario, the float design alongside."""
     reference = None if controller == "float" else design.link("float")
     n_steps = (args.duration or scenario.duration) / vehicle.dt
-    show = sys.stderr.isatty() and (n_steps >= PROGRESS_MIN_STEPS or args.realtime)
+    # In the VM stderr is the console, not a terminal: the host says whether it has one.
+    on_terminal = sys.stderr.isatty() or os.environ.get(vm.TERMINAL_ENV) == "1"
+    show = on_terminal and (n_steps >= PROGRESS_MIN_STEPS or args.realtime)
     progress = progress_bar(f"{scenario.name}/{controller}") if show else None
     with ExitStack() as stack:
         if controller == "firmware":
@@ -182,10 +192,12 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
         else:
             link = design.link(controller)
             stack.callback(link.close)
-        return run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
-                            seed=args.seed, reference=reference, sensors=sensors,
-                            substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
-                            progress=progress)
+        result = run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
+                              seed=args.seed, reference=reference, sensors=sensors,
+                              substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
+                              progress=progress)
+    print(summary_line(result), flush=True)
+    return result
 
 
 def _load(args):

@@ -25,6 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 VENV_BIN = REPO / ".venv" / "bin"
 VM_WORK = REPO / "build" / "vm"
 GUEST_IFACE = "vcan0"
+# Set to 1 in the guest when the host's console is a terminal (the guest's never is).
+TERMINAL_ENV = "HIL_TERMINAL"
 # Exit code of the guest script when vcan0 cannot be made (distinct from pytest's and make's).
 VCAN_SETUP_FAILED = 90
 INSTALL_HINT = (
@@ -132,7 +134,8 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
     forwarded = {k: v for k, v in os.environ.items() if k.startswith("HIL_")}
     guest_env = {"PATH": f"{VENV_BIN}:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
                  "PYTHONPATH": str(REPO), "HOME": "/root", "PYTHONDONTWRITEBYTECODE": "1",
-                 **forwarded, **(env or {}), "HIL_IN_VM": "1"}
+                 **forwarded, **(env or {}), "HIL_IN_VM": "1",
+                 TERMINAL_ENV: "1" if sys.stdout.isatty() else "0"}
     with tempfile.TemporaryDirectory(dir=VM_WORK, prefix="run-") as work:
         rc_file = Path(work) / "rc"
         script = Path(work) / "guest.sh"

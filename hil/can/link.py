@@ -1,4 +1,4 @@
-"""The bench's CAN link to the firmware: SocketCAN via python-can, frames coded by cantools.
+"""The bench's CAN link to the firmware: SocketCAN via python-can, frames coded from the DBC.
 
 Frames come from ``firmware/protocol/suspension.dbc`` (docs/architecture.md, "CAN protocol"):
 ``SensorFrame`` 0x100 (bench -> ECU), ``ForceCmd`` 0x200 (ECU -> bench, one per sensor frame,
@@ -31,6 +31,7 @@ from pathlib import Path
 import can
 import cantools
 
+from hil.can.codec import CodecError, FrameCodec
 from hil.can.e2e import E2EReceiver, E2ESender, E2EStatus
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.interface import BusError, can_interfaces
@@ -140,6 +141,12 @@ class FirmwareLink:
         self.sensor_msg = self.db.get_message_by_name(SENSOR_FRAME)
         self.force_msg = self.db.get_message_by_name(FORCE_CMD)
         self.status_msg = self.db.get_message_by_name(ECU_STATUS)
+        # The per-frame path codes with lean codecs made from these messages (hil.can.codec).
+        sensor, force = FrameCodec(self.sensor_msg), FrameCodec(self.force_msg)
+        self.status_codec = FrameCodec(self.status_msg)
+        self._defl, self._acc = sensor.field("SuspDefl"), sensor.field("BodyAcc")
+        self._force, self._echo, self._force_counter = (
+            force.field(n) for n in ("Force", "SensorCounterEcho", "ForceCounter"))
         self.bus, self.iface, self.log_writer = bus, iface, log_writer
         self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
         self.sender = E2ESender(self.sensor_msg.frame_id)
@@ -164,11 +171,10 @@ class FirmwareLink:
                       strict: bool = True) -> bytes:
         """SensorFrame payload, CRC and counter zero (``strict``: values inside the DBC range)."""
         try:
-            return self.sensor_msg.encode({"SensorCRC": 0, "SensorCounter": 0,
-                                           "SuspDefl": susp_defl_m, "BodyAcc": body_acc_m_s2},
-                                          strict=strict)
-        except cantools.database.EncodeError as exc:
-            raise ValueError(f"{SENSOR_FRAME}: {exc}") from None
+            word = self._defl.bits(susp_defl_m, strict) | self._acc.bits(body_acc_m_s2, strict)
+        except CodecError as exc:
+            raise ValueError(str(exc)) from None
+        return word.to_bytes(8, "little")
 
     def send_payload(self, payload: bytes) -> float:
         """Send 8 bytes as SensorFrame exactly as given; log it; return the wall-clock send time."""
@@ -190,7 +196,7 @@ class FirmwareLink:
             self.counts["e2e_errors"] += 1
             if status is E2EStatus.WRONG_CRC:
                 return
-        values = self.status_msg.decode(msg.data, decode_choices=False)
+        values = self.status_codec.decode_raw(msg.data)
         mode_raw = int(values["EcuMode"])
         flags = int(values["FaultFlags"])
         self.last_status = EcuStatusReport(
@@ -210,12 +216,11 @@ class FirmwareLink:
         if not status.accepted:
             self.counts["e2e_errors"] += 1
             return None
-        values = self.force_msg.decode(msg.data, decode_choices=False, scaling=False)
-        raw = int(values["Force"])
-        return ForceReply(force_N=raw * self.force_msg.get_signal_by_name("Force").scale,
-                          force_raw=raw, echo=int(values["SensorCounterEcho"]),
-                          counter=int(values["ForceCounter"]), status=status,
-                          timestamp=msg.timestamp)
+        word = int.from_bytes(msg.data, "little")
+        raw = self._force.raw(word)
+        return ForceReply(force_N=raw * self._force.scale, force_raw=raw,
+                          echo=self._echo.raw(word), counter=self._force_counter.raw(word),
+                          status=status, timestamp=msg.timestamp)
 
     def receive(self, timeout_s: float) -> ForceReply | None:
         """Wait up to ``timeout_s`` for the next acceptable ForceCmd; EcuStatus frames on the way

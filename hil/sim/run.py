@@ -19,6 +19,7 @@ import json
 import math
 import os
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -56,31 +57,80 @@ class Trace:
         return {k: getattr(self, k) for k in metrics.SIGNALS}
 
 
-class _Loop:
-    """A plant, its sensors' readings and one controller link."""
+@dataclass(frozen=True)
+class PeriodUpdate:
+    """The plant over one controller period as one precomputed affine map.
 
-    def __init__(self, vehicle: Vehicle, link: ControllerLink, sensors: SensorSet, n: int,
-                 substeps: int) -> None:
-        self.plant = QuarterCar(vehicle, substeps)
-        self.link = link
-        self.sensors = sensors
-        self.kt = vehicle.kt
-        self.u_prev = 0.0
-        self.rec = np.zeros((len(fields(Trace)), n))
+    With the force held at u_k and the road a straight line between its sub-step samples, the m
+    plant steps x ← Φ x + Γ_f u + Γ_r ż_r,j of a period compose to::
 
-    def step(self, k: int, noise: np.ndarray, road: np.ndarray) -> None:
-        x = self.plant.x
-        _, defl = self.sensors.deflection.read(float(x[0]), float(noise[0]))
-        _, acc = self.sensors.acceleration.read(self.plant.body_acc(self.u_prev), float(noise[1]))
-        u = float(self.link.step(defl, acc))
+        x_{k+1} = Φᵐ x_k + (Σ_{j<m} Φʲ Γ_f) u_k + r_k,    r_k = Σ_{j<m} Φ^(m−1−j) Γ_r ż_r,k,j
+
+    ``r`` (the road's part, which does not depend on the controller) is formed for every period
+    at once before the loop, so the loop only does the 4 × 4 update with the force.
+    """
+
+    phi: tuple[tuple[float, ...], ...]   # Φᵐ, row by row
+    gamma: tuple[float, ...]             # Σ Φʲ Γ_f
+    road: list[tuple[float, ...]]        # r_k for every period k
+
+    @classmethod
+    def build(cls, plant: QuarterCar, road: np.ndarray, n: int) -> PeriodUpdate:
+        m = plant.substeps
+        slopes = np.diff(road[: n * m + 1]).reshape(n, m) / plant.h
+        phi_t, gamma_f = np.eye(4), np.zeros(4)
+        r = np.zeros((n, 4))
+        for j in range(m):
+            gamma_f = plant.phi @ gamma_f + plant.gamma[:, 0]
+            phi_t = plant.phi @ phi_t
+            r = r @ plant.phi.T + slopes[:, j:j + 1] * plant.gamma[:, 1]
+        return cls(tuple(map(tuple, phi_t.tolist())), tuple(gamma_f.tolist()),
+                   list(map(tuple, r.tolist())))
+
+
+def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
+                 sensors: SensorSet, noise: list[tuple[float, float]],
+                 progress: Progress | None) -> Trace:
+    """One controller on the plant for every period of ``update``; the sampled signals.
+
+    The per-period work is the link's step and the 4-state update in plain floats (numpy's call
+    overhead dominates at this size); what follows from the recorded columns is formed after the
+    loop, vectorised.
+    """
+    n = len(update.road)
+    (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), (p30, p31, p32, p33) = \
+        update.phi
+    g0, g1, g2, g3 = update.gamma
+    a0, a1, a2, a3 = (float(v) for v in plant.acc_row)
+    inv_ms = 1.0 / plant.vehicle.ms
+    read_defl, read_acc = sensors.deflection.read, sensors.acceleration.read
+    step, name = link.step, link.name
+    x0, x1, x2, x3 = (float(v) for v in plant.x)
+    u = 0.0
+    rec = []
+    record = rec.append
+    report_every = max(1, n // 100)
+    for k, ((r0, r1, r2, r3), (n_defl, n_acc)) in enumerate(zip(update.road, noise,
+                                                                 strict=True)):
+        acc_free = a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
+        _, defl = read_defl(x0, n_defl)
+        _, acc = read_acc(acc_free + u * inv_ms, n_acc)  # the force of the last period acts
+        u = float(step(defl, acc))
         if not math.isfinite(u):
-            raise ArithmeticError(f"controller {self.link.name}: non-finite force at step {k}")
-        self.rec[:, k] = (self.plant.body_acc(u), x[0], x[2], self.kt * x[2], u, defl, acc)
-        self.plant.advance(u, road)
-        self.u_prev = u
-
-    def trace(self) -> Trace:
-        return Trace(*self.rec)
+            raise ArithmeticError(f"controller {name}: non-finite force at step {k}")
+        record((acc_free, x0, x2, u, defl, acc))
+        x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + g0 * u + r0,
+                          p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + g1 * u + r1,
+                          p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + g2 * u + r2,
+                          p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + g3 * u + r3)
+        if progress is not None and (k % report_every == 0 or k == n - 1):
+            progress(k + 1, n)
+    plant.x = np.array([x0, x1, x2, x3])
+    acc_free, susp_defl, tire_defl, force, defl_reading, acc_reading = \
+        np.array(rec, dtype=float).reshape(n, 6).T
+    return Trace(body_acc=acc_free + force * inv_ms, susp_defl=susp_defl, tire_defl=tire_defl,
+                 tire_load=plant.vehicle.kt * tire_defl, force=force, defl_reading=defl_reading,
+                 acc_reading=acc_reading)
 
 
 def sample_count(duration: float, dt: float) -> int:
@@ -111,29 +161,41 @@ def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], 
     n = sample_count(duration, dt)
     fine_t = np.arange(n * substeps + 1) * (dt / substeps)
     road = scenario.road.sample(fine_t, seed)
-    noise = sensors.noise(n, seed)
-    loops = [_Loop(vehicle, link, sensors, n, substeps) for link in links]
-    report_every = max(1, n // 100)
-    for k in range(n):
-        period_road = road[k * substeps:(k + 1) * substeps + 1]
-        for loop in loops:
-            loop.step(k, noise[k], period_road)
-        if progress is not None and (k % report_every == 0 or k == n - 1):
-            progress(k + 1, n)
-    return fine_t[:-1:substeps], road[:-1:substeps], [loop.trace() for loop in loops]
+    noise = list(map(tuple, sensors.noise(n, seed).tolist()))
+    update = PeriodUpdate.build(QuarterCar(vehicle, substeps), road, n)
+    # The loops do not interact: each runs whole, the first (the one under test) with progress.
+    traces = [_closed_loop(link, QuarterCar(vehicle, substeps), update, sensors, noise,
+                           progress if i == 0 else None) for i, link in enumerate(links)]
+    return fine_t[:-1:substeps], road[:-1:substeps], traces
 
 
-def progress_bar(label: str, stream=sys.stderr) -> Progress:
-    """A one-line text progress bar on ``stream`` (redrawn in place)."""
+def progress_bar(label: str, stream=sys.stderr, clock: Callable[[], float] = time.monotonic
+                 ) -> Progress:
+    """A one-line text progress bar with the rate in steps/s on ``stream`` (redrawn in place)."""
+    started = clock()
+
     def show(done: int, total: int) -> None:
         width = 30
         filled = width * done // total
+        elapsed = clock() - started
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = f"{(total - done) / rate:5.0f} s left" if rate > 0 and done < total else " " * 11
         stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] "
-                     f"{100 * done // total:3d}%")
+                     f"{100 * done // total:3d}% {rate:7.0f} steps/s {eta}")
         if done == total:
             stream.write("\n")
         stream.flush()
     return show
+
+
+def summary_line(result: dict) -> str:
+    """One line on a finished run: steps, wall time and rate of its loop, frames, RMS acc."""
+    wall, frames = result["wall"], result["frames"]
+    bus = (f", {frames['sent']} frames sent, {frames['lost']} lost, {frames['e2e_errors']} E2E "
+           "errors" if frames.get("sent") else "")
+    return (f"{result['scenario']}/{result['controller']}: {wall['steps']} steps in "
+            f"{wall['loop_s']:.1f} s ({wall['steps_per_s']:.0f} steps/s){bus}; RMS body acc "
+            f"{result['rms']['body_acc']:.3f} m/s²")
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -184,8 +246,10 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         (out_dir / name).unlink(missing_ok=True)
     sensors = sensors or SensorSet.from_vehicle(vehicle)
     links = [link] if reference is None else [link, reference]
+    started = time.monotonic()
     t, zr, traces = simulate(scenario, vehicle, links, duration=duration, seed=seed,
                              sensors=sensors, substeps=substeps, progress=progress)
+    loop_s = time.monotonic() - started
     main = traces[0]
     rms_values, peak_values = metrics.summary(main.signals())
     frames = dict(link.frames())
@@ -202,6 +266,8 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         "frames": frames,
         "reference": None,
         "timing": link.timing(),
+        # Wall time of the closed loops (the bench's speed, not a result of the run).
+        "wall": {"steps": int(t.size), "loop_s": loop_s, "steps_per_s": t.size / loop_s},
         "ecu_status": ecu_status,
         "title": scenario.title,
         "seed": seed,

@@ -203,7 +203,9 @@ def test_progress_bar_reaches_the_end(vehicle, design):
              sensors=SensorSet.from_vehicle(vehicle),
              progress=lambda done, total: (calls.append((done, total)), bar(done, total)))
     assert calls[-1] == (500, 500) and len(calls) == 101
-    assert stream.getvalue().endswith("] 100%\n") and "\r" in stream.getvalue()
+    last = stream.getvalue().split("\r")[-1]
+    assert last.endswith("\n") and "] 100% " in last and " steps/s" in last
+    assert stream.getvalue().count("\r") == 101
 
 
 def test_fixed_tables_for_another_scaling_are_refused(vehicle, design):
