@@ -11,6 +11,7 @@ Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every othe
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -28,6 +29,7 @@ from hil.sim.road import RoadError
 from hil.sim.run import (
     RunError,
     add_plots,
+    add_reference,
     progress_bar,
     run_scenario,
     sample_count,
@@ -95,6 +97,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--firmware-binary", type=Path, metavar="FILE",
                    help="ECU executable (default: hil.can.link's, build/firmware/suspension-ecu)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-reference", action="store_true",
+                   help="skip the float design beside each run (after a run in the VM the host "
+                        "adds it)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -144,7 +149,12 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
         return None, None
     iface = interface.resolve_bus(args.bus)
     if iface == "vm":
-        guest_argv = [*argv, "--no-plots"] if not args.no_plots else list(argv)
+        # Only the firmware runs need the bus: the in-process controllers, the float reference
+        # and the plots are done here, where Python is fast.
+        guest_argv = vm.with_option(argv, "--controllers", "firmware") \
+            if args.command == "demo" else list(argv)
+        guest_argv += [flag for flag in ("--no-plots", "--no-reference")
+                       if not getattr(args, flag[2:].replace("-", "_"))]
         sys.stdout.flush()  # ours before the guest's
         return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
     return iface, None
@@ -163,9 +173,19 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
     if code is None:
         return [_one_run(args, vehicle, design, sc, c, iface, out, sensors)
                 for sc, c, out in jobs], None
-    if code in (0, CHECK_FAILED) and not args.no_plots:
-        _print_plots([add_plots(out, vehicle) for _, _, out in jobs])
-    return [], code
+    if code not in (0, CHECK_FAILED):
+        return [], code
+    # The VM ran the firmware jobs alone; the rest of every job is done here.
+    results = []
+    for sc, c, out in jobs:
+        if c != "firmware":
+            results.append(_one_run(args, vehicle, design, sc, c, None, out, sensors))
+            continue
+        if not args.no_reference:
+            add_reference(out, sc, vehicle, design.link("float"), sensors)
+        results.append(add_plots(out, vehicle) if not args.no_plots else
+                       json.loads((out / "metrics.json").read_text(encoding="utf-8")))
+    return results, None
 
 
 def _print_plots(results: list[dict]) -> None:
@@ -177,7 +197,7 @@ def _print_plots(results: list[dict]) -> None:
 def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
              out_dir: Path, sensors: SensorSet) -> dict:
     """Run one controller on one scenario, the float design alongside."""
-    reference = None if controller == "float" else design.link("float")
+    reference = None if controller == "float" or args.no_reference else design.link("float")
     n_steps = (args.duration or scenario.duration) / vehicle.dt
     # In the VM stderr is the console, not a terminal: the host says whether it has one.
     on_terminal = sys.stderr.isatty() or os.environ.get(vm.TERMINAL_ENV) == "1"

@@ -170,19 +170,25 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
         return int(rc_file.read_text().strip())
 
 
-def with_bus(argv: list[str], iface: str) -> list[str]:
-    """``argv`` with any ``--bus X`` / ``--bus=X`` replaced by one ``--bus iface`` at the end."""
+def with_option(argv: list[str], option: str, value: str, hint: str = "") -> list[str]:
+    """``argv`` with any ``option X`` / ``option=X`` replaced by one ``option value`` at the end;
+    ValueError (``hint`` appended) when ``option`` ends ``argv`` without its value."""
     out, skip = [], False
     for i, arg in enumerate(argv):
         if skip:
             skip = False
-        elif arg == "--bus":
+        elif arg == option:
             if i + 1 >= len(argv):
-                raise ValueError("--bus needs a value (auto, vcan0, an interface name or vm)")
+                raise ValueError(f"{option} needs a value{hint}")
             skip = True
-        elif not arg.startswith("--bus="):
+        elif not arg.startswith(option + "="):
             out.append(arg)
-    return [*out, "--bus", iface]
+    return [*out, option, value]
+
+
+def with_bus(argv: list[str], iface: str) -> list[str]:
+    """``argv`` with any ``--bus X`` / ``--bus=X`` replaced by one ``--bus iface`` at the end."""
+    return with_option(argv, "--bus", iface, " (auto, vcan0, an interface name or vm)")
 
 
 def reexec_in_vm(argv: list[str]) -> int:

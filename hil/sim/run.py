@@ -281,18 +281,46 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     ref_trace = main if link.name == "float" and reference is None else None
     if reference is not None:
         ref_trace = traces[1]
-    if ref_trace is not None:
-        ref_rms = metrics.rms(ref_trace.body_acc)
-        rel = metrics.relative_error(rms_values["body_acc"], ref_rms)
-        result["reference"] = {"controller": "float", "rms_body_acc": ref_rms,
-                               "rel_err": rel if math.isfinite(rel) else None,
-                               "rms": metrics.summary(ref_trace.signals())[0]}
     arrays = {"t": t, "zr": zr, **vars(main)}
     if ref_trace is not None:
-        arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
+        _attach_reference(result, arrays, ref_trace)
     _write_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return add_plots(out_dir, vehicle) if plots else result
+
+
+def _attach_reference(result: dict, arrays: dict, ref_trace: Trace) -> None:
+    """The float design's run into the metrics (``reference``) and the arrays (``ref_*``)."""
+    ref_rms = metrics.rms(ref_trace.body_acc)
+    rel = metrics.relative_error(result["rms"]["body_acc"], ref_rms)
+    result["reference"] = {"controller": "float", "rms_body_acc": ref_rms,
+                           "rel_err": rel if math.isfinite(rel) else None,
+                           "rms": metrics.summary(ref_trace.signals())[0]}
+    arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
+
+
+def add_reference(out_dir: str | Path, scenario: Scenario, vehicle: Vehicle,
+                  reference: ControllerLink, sensors: SensorSet) -> dict:
+    """Run the float ``reference`` on a finished run's road and noise; add it to its results.
+
+    A run over the bus in the VM leaves the reference, which needs no bus, to the host: the same
+    scenario, seed, sub-steps and sensors give the same road and noise samples here. Returns the
+    updated metrics.
+    """
+    out_dir = Path(out_dir)
+    result = json.loads((out_dir / "metrics.json").read_text(encoding="utf-8"))
+    if result["scenario"] != scenario.name or result["sensors"] != sensors.describe():
+        raise RunError(f"{out_dir}: the run was made with another scenario or other sensors "
+                       "than its reference would be")
+    _, _, [ref_trace] = simulate(scenario, vehicle, [reference], duration=result["duration_s"],
+                                 seed=result["seed"], sensors=sensors,
+                                 substeps=result["substeps"])
+    with np.load(out_dir / "trace.npz") as npz:
+        arrays = dict(npz)
+    _attach_reference(result, arrays, ref_trace)
+    _write_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
+    _write_metrics(out_dir, result)
+    return result
 
 
 def _write_metrics(out_dir: Path, result: dict) -> None:

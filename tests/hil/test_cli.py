@@ -118,7 +118,8 @@ def test_demo_rejects_unknown_controllers(capsys):
 
 
 def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
-    """When the bus resolves to "vm" the whole command goes to hil.vm.reexec_in_vm, plots off."""
+    """When the bus resolves to "vm" the firmware runs go to hil.vm.reexec_in_vm, without the
+    plots and the float reference (the host's work); a failed VM run ends the command."""
     from hil import vm
     from hil.can import interface
 
@@ -127,7 +128,8 @@ def test_firmware_run_is_reexecuted_in_the_vm(design_path, monkeypatch, capsys):
     monkeypatch.setattr(vm, "reexec_in_vm", lambda argv: calls.append(argv) or 7)
     argv = ["demo", "--design", str(design_path), "--duration", "0.5", "--bus", "auto"]
     code, _, _ = run_cli(argv, capsys)
-    assert code == 7 and calls == [[*argv, "--no-plots"]]
+    assert code == 7 and calls == [[*argv, "--controllers", "firmware", "--no-plots",
+                                    "--no-reference"]]
 
 
 def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypatch, tmp_path,
@@ -166,6 +168,26 @@ def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypat
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["plots"] == [str(out / "time.png"), str(out / "psd.png")]
     assert (out / "time.png").stat().st_size > 0 and str(out / "psd.png") in stdout
+    # the float reference, run on the host, is the one a run with the bus here would have had
+    here = tmp_path / "here"
+    code, _, _ = run_cli(["run", "--scenario", "bump", "--design", str(design_path),
+                          "--duration", "0.3", "--out", str(here), "--bus", "vcan0",
+                          "--no-plots"], capsys)
+    assert code == 0
+    assert metrics["reference"] == json.loads((here / "metrics.json").read_text())["reference"]
+    assert metrics["reference"]["rel_err"] > 0  # c2 against the float C1
+
+    # demo: only the firmware runs go to the guest; c2 and passive run on the host
+    guest_argvs.clear()
+    code, stdout, stderr = run_cli(["demo", "--design", str(design_path), "--duration", "0.3",
+                                    "--no-plots"], capsys)
+    # the stand-in firmware (c2) misses the 1 % check, judged here once the references are in
+    assert code == cli.CHECK_FAILED and "FAIL: bump: firmware differs" in stderr
+    assert len(guest_argvs) == 1
+    assert guest_argvs[0][guest_argvs[0].index("--controllers") + 1] == "firmware"
+    table = stdout[stdout.rindex("scenario "):]
+    assert all(f"{s:<12} {c:<10}" in table for s in ("class-b-30", "bump")
+               for c in ("firmware", "c2", "passive"))
 
 
 def test_list_and_module_entry_point():

@@ -127,6 +127,28 @@ def test_reference_shares_road_and_noise(vehicle, design, tmp_path):
     assert alone["rms"] == result["rms"] and alone["reference"]["rel_err"] == 0.0
 
 
+def test_reference_added_afterwards_equals_one_run_beside(vehicle, design, tmp_path):
+    """add_reference (the host's step after a run in the VM) = the reference run in lock-step."""
+    from hil.sim.run import add_reference
+
+    sc, sensors = scenarios.build("class-b-30", vehicle), SensorSet.from_vehicle(vehicle, 1e-4)
+    beside = run_scenario(sc, design.link("c2"), vehicle, out_dir=tmp_path / "beside",
+                          duration=0.5, seed=5, reference=design.link("float"), sensors=sensors,
+                          substeps=2, plots=False)
+    alone = run_scenario(sc, design.link("c2"), vehicle, out_dir=tmp_path / "after",
+                         duration=0.5, seed=5, sensors=sensors, substeps=2, plots=False)
+    assert alone["reference"] is None
+    after = add_reference(tmp_path / "after", sc, vehicle, design.link("float"), sensors)
+    assert after["reference"] == beside["reference"]
+    assert json.loads((tmp_path / "after" / "metrics.json").read_text()) == after
+    with np.load(tmp_path / "after" / "trace.npz") as a, \
+            np.load(tmp_path / "beside" / "trace.npz") as b:
+        assert set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="other sensors"):
+        add_reference(tmp_path / "after", sc, vehicle, design.link("float"),
+                      SensorSet.from_vehicle(vehicle))
+
+
 def test_fixed_point_tracks_the_float_design(vehicle, design, tmp_path):
     result = run_scenario(scenarios.build("class-b-30", vehicle), design.link("fixed"), vehicle,
                           out_dir=tmp_path, duration=2.0, seed=2, reference=design.link("float"),
