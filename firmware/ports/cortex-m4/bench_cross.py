@@ -159,6 +159,12 @@ def summary(values: list[int]) -> dict[str, float | int]:
             "max": max(values)}
 
 
+def mean_without(per_call: list[int], by_function: Counter[str], part: str) -> float:
+    """Mean instructions per call less those spent in functions whose name contains ``part``."""
+    spent = sum(c for f, c in by_function.items() if part in f)
+    return round((sum(per_call) - spent) / len(per_call), 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ecu", required=True, help="suspension-ecu.elf (STM32F407)")
@@ -253,6 +259,11 @@ def main(argv: list[str] | None = None) -> int:
         "target_instructions_by_function": {
             n: {f: round(c / len(counts[n]), 1) for f, c in calls.by_function[n].most_common()}
             for n in FUNCTIONS},
+        # Per call without the E2E CRC's functions (being replaced by a table-driven CRC), and
+        # the targets of the per-frame path on this core.
+        "target_instructions_excluding_crc": {
+            n: mean_without(counts[n], calls.by_function[n], "crc") for n in FUNCTIONS},
+        "target_instruction_goals": {"ctrl_step": 300, "ecu_on_frame": 700},
         "sequence": {"file": str(chosen), "rows": rows},
         "method": "QEMU mps2-an386 -singlestep -d exec,nochain: exact executed-instruction trace "
                   "of the cross-test harness (same -Os objects as the ECU image); instructions "
