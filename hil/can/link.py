@@ -156,6 +156,7 @@ class FirmwareLink:
                        "status_received": 0, "stale": 0}
         self.last_status: EcuStatusReport | None = None
         self.force_N = 0.0
+        self._pending: tuple[int, float | None, float, float] = (0, None, 0.0, 0.0)
         self._closed = False
         # real-time bookkeeping
         self._t0: float | None = None
@@ -254,15 +255,20 @@ class FirmwareLink:
 
         Returns the send time and the reply (None: ``lost``).
         """
-        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         sent_at = self.send_payload(payload)
+        return sent_at, self.await_reply(echo, timeout_s=timeout_s)
+
+    def await_reply(self, echo: int | None = None, *,
+                    timeout_s: float | None = None) -> ForceReply | None:
+        """Wait for the answer to the frame just sent (see :meth:`exchange`); None: ``lost``."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         while (reply := self.receive(deadline - time.monotonic())) is not None:
             if echo is None or reply.echo == echo:
-                return sent_at, reply
+                return reply
             self.counts["stale"] += 1
         self.counts["lost"] += 1
-        return sent_at, None
+        return None
 
     # -- ControllerLink ---------------------------------------------------------------------
 
@@ -283,19 +289,22 @@ class FirmwareLink:
             slot = now
         return slot
 
-    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
-        """One control period: send the sensor values, return the force the ECU answers (N).
+    def begin_step(self, susp_defl_m: float, body_acc_m_s2: float) -> None:
+        """The first half of :meth:`step`: the sensor frame goes out (in real time at its slot).
 
-        A lost answer leaves the previous force applied.
+        Until :meth:`end_step` the ECU computes; the bench may use that time for its own work.
         """
         counter = self.sender.counter
         payload = self.sender.protect(self.encode_sensor(susp_defl_m, body_acc_m_s2))
-        if not self.realtime:
-            _, reply = self.exchange(payload, echo=counter)
-        else:
-            slot = self._wait_for_slot()
-            sent_perf = time.perf_counter()
-            sent_at, reply = self.exchange(payload, echo=counter)
+        slot = self._wait_for_slot() if self.realtime else None
+        sent_perf = time.perf_counter() if self.realtime else 0.0
+        self._pending = (counter, slot, sent_perf, self.send_payload(payload))
+
+    def end_step(self) -> float:
+        """The second half of :meth:`step`: wait for the answer, return the force applied (N)."""
+        counter, slot, sent_perf, sent_at = self._pending
+        reply = self.await_reply(counter)
+        if slot is not None:
             self._send_delay.append(sent_perf - slot)
             if reply is not None:
                 latency = reply.timestamp - sent_at
@@ -305,6 +314,14 @@ class FirmwareLink:
         if reply is not None:
             self.force_N = reply.force_N
         return self.force_N
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        """One control period: send the sensor values, return the force the ECU answers (N).
+
+        A lost answer leaves the previous force applied.
+        """
+        self.begin_step(susp_defl_m, body_acc_m_s2)
+        return self.end_step()
 
     def frames(self) -> dict:
         """Frame accounting: sensor frames ``sent``, ForceCmd ``received``, ``lost`` (no acceptable

@@ -88,6 +88,20 @@ class PeriodUpdate:
                    list(map(tuple, r.tolist())))
 
 
+class _WholeStep:
+    """begin_step/end_step of a link that has only step(): the force is there at once."""
+
+    def __init__(self, link: ControllerLink) -> None:
+        self._step = link.step
+        self._force = 0.0
+
+    def begin_step(self, susp_defl_m: float, body_acc_m_s2: float) -> None:
+        self._force = self._step(susp_defl_m, body_acc_m_s2)
+
+    def end_step(self) -> float:
+        return self._force
+
+
 def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
                  sensors: SensorSet, noise: list[tuple[float, float]],
                  progress: Progress | None) -> Trace:
@@ -95,7 +109,9 @@ def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
 
     The per-period work is the link's step and the 4-state update in plain floats (numpy's call
     overhead dominates at this size); what follows from the recorded columns is formed after the
-    loop, vectorised.
+    loop, vectorised. A link with ``begin_step``/``end_step`` (the firmware over CAN) gets the
+    sensor frame first, and the part of the update that needs no force, Φᵐ x_k + r_k, is done while
+    the ECU computes.
     """
     n = len(update.road)
     (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), (p30, p31, p32, p33) = \
@@ -104,7 +120,8 @@ def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
     a0, a1, a2, a3 = (float(v) for v in plant.acc_row)
     inv_ms = 1.0 / plant.vehicle.ms
     read_defl, read_acc = sensors.deflection.read, sensors.acceleration.read
-    step, name = link.step, link.name
+    split = link if hasattr(link, "begin_step") and hasattr(link, "end_step") else _WholeStep(link)
+    begin, end, name = split.begin_step, split.end_step, link.name
     x0, x1, x2, x3 = (float(v) for v in plant.x)
     u = 0.0
     rec = []
@@ -115,14 +132,17 @@ def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
         acc_free = a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
         _, defl = read_defl(x0, n_defl)
         _, acc = read_acc(acc_free + u * inv_ms, n_acc)  # the force of the last period acts
-        u = float(step(defl, acc))
+        begin(defl, acc)
+        record_x0, record_x2 = x0, x2
+        x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + r0,
+                          p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + r1,
+                          p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + r2,
+                          p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + r3)
+        u = float(end())
         if not math.isfinite(u):
             raise ArithmeticError(f"controller {name}: non-finite force at step {k}")
-        record((acc_free, x0, x2, u, defl, acc))
-        x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + g0 * u + r0,
-                          p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + g1 * u + r1,
-                          p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + g2 * u + r2,
-                          p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + g3 * u + r3)
+        record((acc_free, record_x0, record_x2, u, defl, acc))
+        x0, x1, x2, x3 = x0 + g0 * u, x1 + g1 * u, x2 + g2 * u, x3 + g3 * u
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
     plant.x = np.array([x0, x1, x2, x3])
