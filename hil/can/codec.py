@@ -16,7 +16,7 @@ own; ``tests/hil/test_codec.py`` holds it to cantools' output bit for bit.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 class CodecError(ValueError):
@@ -36,6 +36,15 @@ class Field:
     offset: float
     minimum: float | None
     maximum: float | None
+    mask: int = field(init=False)
+    low: int = field(init=False)       # the raw range of the field
+    high: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        half = 1 << (self.length - 1)
+        object.__setattr__(self, "mask", (1 << self.length) - 1)
+        object.__setattr__(self, "low", -half if self.signed else 0)
+        object.__setattr__(self, "high", half - 1 if self.signed else self.mask)
 
     @classmethod
     def from_signal(cls, frame: str, signal) -> Field:
@@ -47,10 +56,6 @@ class Field:
             raise CodecError(f"{where}: only plain integer signals are supported")
         return cls(frame, signal.name, signal.start, signal.length, signal.is_signed,
                    float(signal.scale), float(signal.offset), signal.minimum, signal.maximum)
-
-    @property
-    def mask(self) -> int:
-        return (1 << self.length) - 1
 
     def bits(self, value: float, strict: bool = True) -> int:
         """The field's bits in the frame word for physical ``value``.
@@ -65,11 +70,9 @@ class Field:
                 raise CodecError(f"{self.frame}.{self.name}: {value!r} is outside the DBC range "
                                  f"[{self.minimum}, {self.maximum}]")
         raw = round((value - self.offset) / self.scale)
-        low, high = ((-(1 << (self.length - 1)), (1 << (self.length - 1)) - 1) if self.signed
-                     else (0, self.mask))
-        if not low <= raw <= high:
+        if not self.low <= raw <= self.high:
             raise CodecError(f"{self.frame}.{self.name}: {value!r} is {raw} counts, outside the "
-                             f"{self.length}-bit field ({low}..{high})")
+                             f"{self.length}-bit field ({self.low}..{self.high})")
         return (raw & self.mask) << self.start
 
     def raw(self, word: int) -> int:

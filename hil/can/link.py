@@ -360,6 +360,27 @@ class FirmwareLink:
         self.bus.shutdown()
 
 
+class DeferredLog(can.Listener):
+    """Keeps a session's frames and hands them to ``writer`` when stopped.
+
+    Formatting a log line costs as much as a frame's E2E check, and nothing reads the log before
+    the session ends (the link stops it on close, also after an error).
+    """
+
+    def __init__(self, writer: can.Listener) -> None:
+        self.writer = writer
+        self.frames: list[can.Message] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append(msg)
+
+    def stop(self) -> None:
+        for msg in self.frames:
+            self.writer.on_message_received(msg)
+        self.frames.clear()
+        self.writer.stop()
+
+
 def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
     """A python-can SocketCAN bus on ``iface`` that receives only ForceCmd and EcuStatus."""
     if iface not in can_interfaces():
@@ -394,7 +415,7 @@ def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
     except BaseException:
         bus.shutdown()
         raise
-    link = FirmwareLink(bus, iface, writer, realtime=realtime, period_s=period_s,
+    link = FirmwareLink(bus, iface, DeferredLog(writer), realtime=realtime, period_s=period_s,
                         timeout_s=timeout_s, db=db)
     if ecu_timeout_ms is None and not realtime:
         ecu_timeout_ms = LOCKSTEP_ECU_TIMEOUT_MS
