@@ -1,15 +1,20 @@
 """Speed of the bench's bus link to the firmware, for ``make bench-hil``.
 
-``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU, one session
-each, in one process on one bus (so in one VM where there is no host CAN):
+``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU in one process
+on one bus (so in one VM where there is no host CAN). One lock-step session alternates, in
+``--rounds`` rounds, three ways of stepping it (``--steps`` steps each in all), so a change in the
+machine's load falls on all three alike:
 
-- raw echo: ``--steps`` prebuilt, E2E-protected sensor frames sent with python-can, each followed
-  by waiting for its ForceCmd, nothing coded or checked in Python: the floor of any lock-step;
-- lock-step: ``--steps`` sensor frames through the link's per-frame path (encode, E2E, send,
-  receive, decode, check) as fast as each answer comes back;
-- full scenario: ``--steps`` periods of ``class-b-30`` through :func:`hil.sim.run.run_scenario`
-  as ``python -m hil run`` does it where the bus is (road, sensors, plant, trace; the float
-  reference and the plots are the host's work);
+- raw echo: prebuilt, E2E-protected sensor frames sent with python-can, each followed by waiting
+  for its ForceCmd, nothing coded or checked in Python: the floor of any lock-step;
+- lock-step: sensor frames through the link's per-frame path (encode, E2E, send, receive, decode,
+  check) as fast as each answer comes back;
+- full scenario: ``class-b-30`` through :func:`hil.sim.run.run_scenario` as ``python -m hil run``
+  does it where the bus is (road, sensors, plant, trace; the float reference and the plots are the
+  host's work).
+
+A second session:
+
 - real time: ``--rt-steps`` frames paced at the vehicle's sample period, with the link's
   sensor-to-force latency (send instant to the kernel receive timestamp of the answer), its
   jitter, the send-instant delay and the late-frame count
@@ -61,11 +66,10 @@ def where() -> str:
     return f"host, kernel {platform.release()}"
 
 
-def run(iface: str, steps: int, realtime: bool, period_s: float, log_dir: Path,
-        binary: Path) -> dict:
-    """One ECU session of ``steps`` steps; returns frame accounting, rate and timing."""
-    with firmware_link(iface, log_path=log_dir / ("realtime.log" if realtime else "lockstep.log"),
-                       realtime=realtime, period_s=period_s, binary=binary) as link:
+def realtime(iface: str, steps: int, period_s: float, log_dir: Path, binary: Path) -> dict:
+    """One real-time ECU session of ``steps`` steps; frame accounting, rate and timing."""
+    with firmware_link(iface, log_path=log_dir / "realtime.log", realtime=True,
+                       period_s=period_s, binary=binary) as link:
         started = time.perf_counter()
         for k in range(steps):
             link.step(*sensor_sweep(k))
@@ -77,42 +81,71 @@ def run(iface: str, steps: int, realtime: bool, period_s: float, log_dir: Path,
             "frames": frames, "timing": timing}
 
 
-def raw_echo(iface: str, steps: int, period_s: float, log_dir: Path, binary: Path) -> dict:
-    """Round trips of prebuilt sensor frames through python-can and the ECU (no coding)."""
-    with firmware_link(iface, log_path=log_dir / "raw-echo.log", period_s=period_s,
-                       binary=binary) as link:
-        sensor_id, force_id = link.sensor_msg.frame_id, link.force_msg.frame_id
-        frames = [can.Message(arbitration_id=sensor_id, is_extended_id=False,
-                              data=link.sender.protect(link.encode_sensor(*sensor_sweep(k))))
-                  for k in range(steps)]
-        bus, timeout = link.bus, link.timeout_s
-        started = time.perf_counter()
-        for k, frame in enumerate(frames):
-            bus.send(frame)
-            while (reply := bus.recv(timeout)) is not None and reply.arbitration_id != force_id:
-                pass
-            if reply is None:
-                raise RuntimeError(f"raw echo: no ForceCmd for sensor frame {k} in {timeout} s")
-        elapsed = time.perf_counter() - started
-    return {"steps": steps, "seconds": elapsed, "round_trips_per_s": steps / elapsed}
+def _raw_round(link, first: int, count: int) -> float:
+    """Seconds for ``count`` prebuilt, E2E-protected sensor frames sent with bare python-can,
+    each followed by waiting for its ForceCmd: nothing coded or checked in Python."""
+    sensor_id, force_id = link.sensor_msg.frame_id, link.force_msg.frame_id
+    frames = [can.Message(arbitration_id=sensor_id, is_extended_id=False,
+                          data=link.sender.protect(link.encode_sensor(*sensor_sweep(k))))
+              for k in range(first, first + count)]
+    bus, timeout = link.bus, link.timeout_s
+    started = time.perf_counter()
+    for k, frame in enumerate(frames, first):
+        bus.send(frame)
+        while (reply := bus.recv(timeout)) is not None and reply.arbitration_id != force_id:
+            pass
+        if reply is None:
+            raise RuntimeError(f"raw echo: no ForceCmd for sensor frame {k} in {timeout} s")
+    elapsed = time.perf_counter() - started
+    # The link did not see those answers: its receivers start again from the next ones.
+    link.force_rx.reset()
+    link.status_rx.reset()
+    return elapsed
 
 
-def full_scenario(iface: str, steps: int, vehicle_path: Path, log_dir: Path,
-                  binary: Path) -> dict:
-    """``steps`` periods of FULL_SCENARIO with the firmware, as a bench run over the bus does."""
+def _lockstep_round(link, first: int, count: int) -> float:
+    """Seconds for ``count`` lock-step steps through the link's per-frame path."""
+    started = time.perf_counter()
+    for k in range(first, first + count):
+        link.step(*sensor_sweep(k))
+    return time.perf_counter() - started
+
+
+def interleaved(iface: str, steps: int, rounds: int, vehicle_path: Path, log_dir: Path,
+                binary: Path) -> dict:
+    """Raw echo, lock-step and full-scenario rates in one ECU session, in alternating rounds.
+
+    Each round runs steps/rounds steps of each kind, so a change in the machine's load during
+    the run (other jobs, other VMs) falls on all three alike. The full scenario's time is its
+    closed loop with what it computes before and after the loop (``wall.loop_s`` of
+    :func:`hil.sim.run.run_scenario`; the files it writes are not counted).
+    """
     vehicle = load_vehicle(vehicle_path)
     scenario = scenarios.build(FULL_SCENARIO, vehicle)
-    with firmware_link(iface, log_path=log_dir / "full-scenario.log", period_s=vehicle.dt,
+    count = steps // rounds
+    seconds = dict.fromkeys(("raw_echo", "lockstep", "full_scenario"), 0.0)
+    with firmware_link(iface, log_path=log_dir / "lockstep.log", period_s=vehicle.dt,
                        binary=binary) as link:
-        started = time.perf_counter()
-        result = run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
-                              duration=steps * vehicle.dt, plots=False)
-        elapsed = time.perf_counter() - started
-    frames = result["frames"]
-    if frames["lost"] or frames["e2e_errors"]:
-        raise RuntimeError(f"bus bench: full scenario lost frames or failed E2E: {frames}")
-    return {"scenario": FULL_SCENARIO, "steps": steps, "seconds": elapsed,
-            "steps_per_s": steps / elapsed, "frames": frames}
+        for r in range(rounds):
+            seconds["raw_echo"] += _raw_round(link, 2 * r * count, count)
+            seconds["lockstep"] += _lockstep_round(link, (2 * r + 1) * count, count)
+            result = run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
+                                  duration=count * vehicle.dt, seed=r, plots=False)
+            seconds["full_scenario"] += result["wall"]["loop_s"]
+        frames = link.frames()
+    if frames["lost"] or frames["e2e_errors"] or frames["stale"]:
+        raise RuntimeError(f"bus bench: frames lost, stale or failing E2E: {frames}")
+    n = count * rounds
+    return {
+        "rounds": rounds, "frames": frames,
+        "raw_echo": {"steps": n, "seconds": seconds["raw_echo"],
+                     "round_trips_per_s": n / seconds["raw_echo"]},
+        "lockstep": {"steps": n, "seconds": seconds["lockstep"],
+                     "steps_per_s": n / seconds["lockstep"]},
+        "full_scenario": {"scenario": FULL_SCENARIO, "steps": n,
+                          "seconds": seconds["full_scenario"],
+                          "steps_per_s": n / seconds["full_scenario"]},
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
     p.add_argument("--steps", type=int, default=5000,
                    help="steps of the raw echo, the lock-step and the full scenario (default 5000)")
+    p.add_argument("--rounds", type=int, default=5,
+                   help="alternating rounds the --steps are split into (default 5)")
     p.add_argument("--rt-steps", type=int, default=3000, help="real-time steps (default 3000)")
     p.add_argument("--rt-period-ms", type=float, metavar="MS",
                    help="real-time period (default: the vehicle's sample period)")
@@ -130,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     for option, value in (("--steps", args.steps), ("--rt-steps", args.rt_steps)):
         if value < 100:
             p.error(f"{option}: must be >= 100, got {value}")
+    if not 1 <= args.rounds <= args.steps // 100:
+        p.error(f"--rounds: must be 1..{args.steps // 100} (at least 100 steps a round), got "
+                f"{args.rounds}")
     period_s = load_vehicle(args.vehicle).dt
     rt_period_s = period_s if args.rt_period_ms is None else args.rt_period_ms / 1000
     if not (math.isfinite(rt_period_s) and rt_period_s > 0):
@@ -138,11 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = {
             "part": "hil", "where": where(), "iface": args.iface, "period_s": period_s,
-            "raw_echo": raw_echo(args.iface, args.steps, period_s, log_dir, args.binary),
-            "lockstep": run(args.iface, args.steps, False, period_s, log_dir, args.binary),
-            "full_scenario": full_scenario(args.iface, args.steps, args.vehicle, log_dir,
-                                           args.binary),
-            "realtime": run(args.iface, args.rt_steps, True, rt_period_s, log_dir, args.binary),
+            **interleaved(args.iface, args.steps, args.rounds, args.vehicle, log_dir,
+                          args.binary),
+            "realtime": realtime(args.iface, args.rt_steps, rt_period_s, log_dir, args.binary),
         }
     except (RuntimeError, OSError, ValueError) as exc:
         print(f"python -m bench.bus: {exc}", file=sys.stderr)
