@@ -10,7 +10,7 @@ Instructions: the first ``--rows`` rows of one golden sequence go through the cr
 on QEMU mps2-an386 with ``-singlestep -d exec,nochain``: every executed instruction is its own
 translation block and is logged once, so the log is the exact instruction trace. The count of a
 call of f runs from the instruction at f's entry up to, not including, the first instruction
-at the return address of the bl/blx that called it (callees such as fixed_rshr are included)::
+at the return address of the bl/blx that called it (callees included)::
 
     n(call) = #{trace lines from pc == f.start until pc == call site + its size}
 

@@ -11,8 +11,8 @@ int fw_tests_main(int argc, char **argv);
 void run_fixedpoint_tests(void);
 
 /* test_fixedpoint.c checks rshr against an __int128 reference, a type 32-bit ARM GCC does not
- * have, so that suite cannot be built here; say so instead of passing silently. fixed_rshr and
- * fixed_sat32 still run on the target in every controller, ECU and golden test. */
+ * have, so that suite cannot be built here; say so instead of passing silently. fixed_rshr_sat32
+ * and fixed_clamp still run on the target in every controller, ECU and golden test. */
 void run_fixedpoint_tests(void)
 {
     printf("skip fixedpoint suite (its reference needs __int128, absent on 32-bit ARM)\n");
