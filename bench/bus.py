@@ -117,8 +117,8 @@ def interleaved(iface: str, steps: int, rounds: int, vehicle_path: Path, log_dir
 
     Each round runs steps/rounds steps of each kind, so a change in the machine's load during
     the run (other jobs, other VMs) falls on all three alike. The full scenario's time is its
-    closed loop with what it computes before and after the loop (``wall.loop_s`` of
-    :func:`hil.sim.run.run_scenario`; the files it writes are not counted).
+    closed loop and the set-up before it (``wall`` of :func:`hil.sim.run.run_scenario`; the
+    metrics and files after the loop are not counted).
     """
     vehicle = load_vehicle(vehicle_path)
     scenario = scenarios.build(FULL_SCENARIO, vehicle)
@@ -131,7 +131,7 @@ def interleaved(iface: str, steps: int, rounds: int, vehicle_path: Path, log_dir
             seconds["lockstep"] += _lockstep_round(link, (2 * r + 1) * count, count)
             result = run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
                                   duration=count * vehicle.dt, seed=r, plots=False)
-            seconds["full_scenario"] += result["wall"]["loop_s"]
+            seconds["full_scenario"] += result["wall"]["setup_s"] + result["wall"]["loop_s"]
         frames = link.frames()
     if frames["lost"] or frames["e2e_errors"] or frames["stale"]:
         raise RuntimeError(f"bus bench: frames lost, stale or failing E2E: {frames}")

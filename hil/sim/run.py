@@ -177,16 +177,33 @@ def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], 
     traces : list of Trace
         One per link, in order.
     """
+    t, zr, traces, _ = _simulate_timed(scenario, vehicle, links, duration=duration, seed=seed,
+                                       sensors=sensors, substeps=substeps, progress=progress)
+    return t, zr, traces
+
+
+def _simulate_timed(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], *,
+                    duration: float, seed: int, sensors: SensorSet, substeps: int,
+                    progress: Progress | None) -> tuple[np.ndarray, np.ndarray, list[Trace],
+                                                        list[float]]:
+    """:func:`simulate`, and the wall seconds of the set-up (road, noise, plant maps) and of
+    each link's loop."""
+    started = time.monotonic()
     dt = vehicle.dt
     n = sample_count(duration, dt)
     fine_t = np.arange(n * substeps + 1) * (dt / substeps)
     road = scenario.road.sample(fine_t, seed)
     noise = list(map(tuple, sensors.noise(n, seed).tolist()))
     update = PeriodUpdate.build(QuarterCar(vehicle, substeps), road, n)
+    seconds = [time.monotonic() - started]
     # The loops do not interact: each runs whole, the first (the one under test) with progress.
-    traces = [_closed_loop(link, QuarterCar(vehicle, substeps), update, sensors, noise,
-                           progress if i == 0 else None) for i, link in enumerate(links)]
-    return fine_t[:-1:substeps], road[:-1:substeps], traces
+    traces = []
+    for i, link in enumerate(links):
+        started = time.monotonic()
+        traces.append(_closed_loop(link, QuarterCar(vehicle, substeps), update, sensors, noise,
+                                   progress if i == 0 else None))
+        seconds.append(time.monotonic() - started)
+    return fine_t[:-1:substeps], road[:-1:substeps], traces, seconds
 
 
 def progress_bar(label: str, stream=sys.stderr, clock: Callable[[], float] = time.monotonic
@@ -266,10 +283,9 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         (out_dir / name).unlink(missing_ok=True)
     sensors = sensors or SensorSet.from_vehicle(vehicle)
     links = [link] if reference is None else [link, reference]
-    started = time.monotonic()
-    t, zr, traces = simulate(scenario, vehicle, links, duration=duration, seed=seed,
-                             sensors=sensors, substeps=substeps, progress=progress)
-    loop_s = time.monotonic() - started
+    t, zr, traces, seconds = _simulate_timed(scenario, vehicle, links, duration=duration,
+                                             seed=seed, sensors=sensors, substeps=substeps,
+                                             progress=progress)
     main = traces[0]
     rms_values, peak_values = metrics.summary(main.signals())
     frames = dict(link.frames())
@@ -286,8 +302,10 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         "frames": frames,
         "reference": None,
         "timing": link.timing(),
-        # Wall time of the closed loops (the bench's speed, not a result of the run).
-        "wall": {"steps": int(t.size), "loop_s": loop_s, "steps_per_s": t.size / loop_s},
+        # The bench's speed, not a result of the run: wall seconds of the set-up before the
+        # loops and of the loop under test (``steps_per_s`` is its rate).
+        "wall": {"steps": int(t.size), "setup_s": seconds[0], "loop_s": seconds[1],
+                 "steps_per_s": t.size / seconds[1]},
         "ecu_status": ecu_status,
         "title": scenario.title,
         "seed": seed,
