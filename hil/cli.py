@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import sys
 from collections.abc import Sequence
@@ -40,7 +41,15 @@ from hil.sim.controllers import (
 )
 from hil.sim.plant import PLANT_KINDS, PlantError, PlantSpec
 from hil.sim.road import RoadError
-from hil.sim.run import RunError, add_plots, progress_bar, run_scenario, sample_count
+from hil.sim.run import (
+    RunError,
+    add_plots,
+    add_reference,
+    progress_bar,
+    run_scenario,
+    sample_count,
+    summary_line,
+)
 from hil.sim.scenarios import Scenario
 from hil.sim.sensors import SensorError, SensorSet
 
@@ -124,6 +133,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--firmware-binary", type=Path, metavar="FILE",
                    help="ECU executable (default: hil.can.link's, build/firmware/suspension-ecu)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-reference", action="store_true",
+                   help="skip the float design beside each run (after a run in the VM the host "
+                        "adds it)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -216,7 +228,12 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
         return None, None
     iface = interface.resolve_bus(args.bus)
     if iface == "vm":
-        guest_argv = [*argv, "--no-plots"] if not args.no_plots else list(argv)
+        # Only the firmware runs need the bus: the in-process controllers, the float reference
+        # and the plots are done here, where Python is fast.
+        guest_argv = vm.with_option(argv, "--controllers", "firmware") \
+            if args.command == "demo" else list(argv)
+        guest_argv += [flag for flag in ("--no-plots", "--no-reference")
+                       if not getattr(args, flag[2:].replace("-", "_"))]
         sys.stdout.flush()  # ours before the guest's
         return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
     return iface, None
@@ -238,9 +255,19 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
     if code is None:
         return [_one_run(args, vehicle, design, sc, c, iface, out, sensors, plant)
                 for sc, c, out in jobs], None
-    if code in (0, CHECK_FAILED) and not args.no_plots:
-        _print_plots([add_plots(out, vehicle) for _, _, out in jobs])
-    return [], code
+    if code not in (0, CHECK_FAILED):
+        return [], code
+    # The VM ran the firmware jobs alone; the rest of every job is done here.
+    results = []
+    for sc, c, out in jobs:
+        if c != "firmware":
+            results.append(_one_run(args, vehicle, design, sc, c, None, out, sensors, plant))
+            continue
+        if not args.no_reference:
+            add_reference(out, sc, vehicle, design.link("float"), sensors, plant)
+        results.append(add_plots(out, vehicle) if not args.no_plots else
+                       json.loads((out / "metrics.json").read_text(encoding="utf-8")))
+    return results, None
 
 
 def _print_plots(results: list[dict]) -> None:
@@ -252,9 +279,11 @@ def _print_plots(results: list[dict]) -> None:
 def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
              out_dir: Path, sensors: SensorSet, plant: PlantSpec | None = None) -> dict:
     """Run one controller on one scenario, the float design alongside."""
-    reference = None if controller == "float" else design.link("float")
+    reference = None if controller == "float" or args.no_reference else design.link("float")
     n_steps = (args.duration or scenario.duration) / vehicle.dt
-    show = sys.stderr.isatty() and (n_steps >= PROGRESS_MIN_STEPS or args.realtime)
+    # In the VM stderr is the console, not a terminal: the host says whether it has one.
+    on_terminal = sys.stderr.isatty() or os.environ.get(vm.TERMINAL_ENV) == "1"
+    show = on_terminal and (n_steps >= PROGRESS_MIN_STEPS or args.realtime)
     progress = progress_bar(f"{scenario.name}/{controller}") if show else None
     with ExitStack() as stack:
         if controller == "firmware":
@@ -265,10 +294,12 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
         else:
             link = design.link(controller)
             stack.callback(link.close)
-        return run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
-                            seed=args.seed, reference=reference, sensors=sensors,
-                            substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
-                            progress=progress, plant=plant)
+        result = run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.duration,
+                              seed=args.seed, reference=reference, sensors=sensors,
+                              substeps=getattr(args, "substeps", 1), plots=not args.no_plots,
+                              progress=progress, plant=plant)
+    print(summary_line(result), flush=True)
+    return result
 
 
 def _load(args):

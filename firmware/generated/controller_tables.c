@@ -35,15 +35,13 @@ static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
     0, 0, 0, 0, 0, 0, 0, 502, -5335, -2011196115, 60938912,
 };
 
-static const uint8_t state_shift[CTRL_NX] = {
-    31, 28, 20, 20, 18, 19, 16, 16,
-};
+static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;
 
 const ctrl_tables_t ctrl_tables = {
     .nx = CTRL_NX,
     .ny = CTRL_NY,
     .out_coef = out_coef,
-    .out_shift = 32,
+    .out_shift = CTRL_OUT_SHIFT,
     .state_coef = state_coef,
     .state_shift = state_shift,
     .force_limit_raw = CTRL_FORCE_LIMIT_RAW,

@@ -1,4 +1,4 @@
-"""The bench's CAN link to the firmware: SocketCAN via python-can, frames coded by cantools.
+"""The bench's CAN link to the firmware: SocketCAN via python-can, frames coded from the DBC.
 
 Frames come from ``firmware/protocol/suspension.dbc`` through :mod:`codegen.inputs.protocol`
 (docs/architecture.md, "CAN protocol"): ``SensorFrame`` (bench -> ECU), ``ForceCmd`` (ECU ->
@@ -40,6 +40,7 @@ from codegen.inputs.protocol import (
     fault_bits,
     load_database,
 )
+from hil.can.codec import CodecError, FrameCodec
 from hil.can.e2e import E2EReceiver, E2ESender, E2EStatus
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.interface import BusError, can_interfaces
@@ -107,6 +108,12 @@ class FirmwareLink:
         self.force_msg = self.db.get_message_by_name(FORCE_FRAME)
         self.status_msg = self.db.get_message_by_name(STATUS_FRAME)
         self.modes, self.fault_bits = ecu_modes(self.db), fault_bits(self.db)
+        # The per-frame path codes with lean codecs made from these messages (hil.can.codec).
+        sensor, force = FrameCodec(self.sensor_msg), FrameCodec(self.force_msg)
+        self.status_codec = FrameCodec(self.status_msg)
+        self._defl, self._acc = sensor.field("SuspDefl"), sensor.field("BodyAcc")
+        self._force, self._echo, self._force_counter = (
+            force.field(n) for n in ("Force", "SensorCounterEcho", "ForceCounter"))
         self.bus, self.iface, self.log_writer = bus, iface, log_writer
         self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
         self.sender = E2ESender(self.sensor_msg.frame_id)
@@ -117,6 +124,7 @@ class FirmwareLink:
         self.last_status: EcuStatusReport | None = None
         self.last_status_at: float | None = None  # its kernel receive time (s, epoch)
         self.force_N = 0.0
+        self._pending: tuple[int, float | None, float, float] = (0, None, 0.0, 0.0)
         self._closed = False
         # real-time bookkeeping
         self._t0: float | None = None
@@ -132,11 +140,10 @@ class FirmwareLink:
                       strict: bool = True) -> bytes:
         """SensorFrame payload, CRC and counter zero (``strict``: values inside the DBC range)."""
         try:
-            return self.sensor_msg.encode({"SensorCRC": 0, "SensorCounter": 0,
-                                           "SuspDefl": susp_defl_m, "BodyAcc": body_acc_m_s2},
-                                          strict=strict)
-        except cantools.database.EncodeError as exc:
-            raise ValueError(f"{SENSOR_FRAME}: {exc}") from None
+            word = self._defl.bits(susp_defl_m, strict) | self._acc.bits(body_acc_m_s2, strict)
+        except CodecError as exc:
+            raise ValueError(str(exc)) from None
+        return word.to_bytes(8, "little")
 
     def send_payload(self, payload: bytes) -> float:
         """Send 8 bytes as SensorFrame exactly as given; log it; return the wall-clock send time."""
@@ -159,7 +166,7 @@ class FirmwareLink:
             self.counts["e2e_errors"] += 1
             if status is E2EStatus.WRONG_CRC:
                 return
-        values = self.status_msg.decode(msg.data, decode_choices=False)
+        values = self.status_codec.decode_raw(msg.data)
         mode_raw = int(values["EcuMode"])
         flags = int(values["FaultFlags"])
         self.last_status = EcuStatusReport(
@@ -179,12 +186,11 @@ class FirmwareLink:
         if not status.accepted:
             self.counts["e2e_errors"] += 1
             return None
-        values = self.force_msg.decode(msg.data, decode_choices=False, scaling=False)
-        raw = int(values["Force"])
-        return ForceReply(force_N=raw * self.force_msg.get_signal_by_name("Force").scale,
-                          force_raw=raw, echo=int(values["SensorCounterEcho"]),
-                          counter=int(values["ForceCounter"]), status=status,
-                          timestamp=msg.timestamp)
+        word = int.from_bytes(msg.data, "little")
+        raw = self._force.raw(word)
+        return ForceReply(force_N=raw * self._force.scale, force_raw=raw,
+                          echo=self._echo.raw(word), counter=self._force_counter.raw(word),
+                          status=status, timestamp=msg.timestamp)
 
     def receive(self, timeout_s: float) -> ForceReply | None:
         """Wait up to ``timeout_s`` for the next acceptable ForceCmd; EcuStatus frames on the way
@@ -218,15 +224,20 @@ class FirmwareLink:
 
         Returns the send time and the reply (None: ``lost``).
         """
-        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         sent_at = self.send_payload(payload)
+        return sent_at, self.await_reply(echo, timeout_s=timeout_s)
+
+    def await_reply(self, echo: int | None = None, *,
+                    timeout_s: float | None = None) -> ForceReply | None:
+        """Wait for the answer to the frame just sent (see :meth:`exchange`); None: ``lost``."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         while (reply := self.receive(deadline - time.monotonic())) is not None:
             if echo is None or reply.echo == echo:
-                return sent_at, reply
+                return reply
             self.counts["stale"] += 1
         self.counts["lost"] += 1
-        return sent_at, None
+        return None
 
     # -- ControllerLink ---------------------------------------------------------------------
 
@@ -247,19 +258,22 @@ class FirmwareLink:
             slot = now
         return slot
 
-    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
-        """One control period: send the sensor values, return the force the ECU answers (N).
+    def begin_step(self, susp_defl_m: float, body_acc_m_s2: float) -> None:
+        """The first half of :meth:`step`: the sensor frame goes out (in real time at its slot).
 
-        A lost answer leaves the previous force applied.
+        Until :meth:`end_step` the ECU computes; the bench may use that time for its own work.
         """
         counter = self.sender.counter
         payload = self.sender.protect(self.encode_sensor(susp_defl_m, body_acc_m_s2))
-        if not self.realtime:
-            _, reply = self.exchange(payload, echo=counter)
-        else:
-            slot = self._wait_for_slot()
-            sent_perf = time.perf_counter()
-            sent_at, reply = self.exchange(payload, echo=counter)
+        slot = self._wait_for_slot() if self.realtime else None
+        sent_perf = time.perf_counter() if self.realtime else 0.0
+        self._pending = (counter, slot, sent_perf, self.send_payload(payload))
+
+    def end_step(self) -> float:
+        """The second half of :meth:`step`: wait for the answer, return the force applied (N)."""
+        counter, slot, sent_perf, sent_at = self._pending
+        reply = self.await_reply(counter)
+        if slot is not None:
             self._send_delay.append(sent_perf - slot)
             if reply is not None:
                 latency = reply.timestamp - sent_at
@@ -269,6 +283,14 @@ class FirmwareLink:
         if reply is not None:
             self.force_N = reply.force_N
         return self.force_N
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        """One control period: send the sensor values, return the force the ECU answers (N).
+
+        A lost answer leaves the previous force applied.
+        """
+        self.begin_step(susp_defl_m, body_acc_m_s2)
+        return self.end_step()
 
     def frames(self) -> dict:
         """Frame accounting: sensor frames ``sent``, ForceCmd ``received``, ``lost`` (no acceptable
@@ -307,6 +329,27 @@ class FirmwareLink:
         self.bus.shutdown()
 
 
+class DeferredLog(can.Listener):
+    """Keeps a session's frames and hands them to ``writer`` when stopped.
+
+    Formatting a log line costs as much as a frame's E2E check, and nothing reads the log before
+    the session ends (the link stops it on close, also after an error).
+    """
+
+    def __init__(self, writer: can.Listener) -> None:
+        self.writer = writer
+        self.frames: list[can.Message] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append(msg)
+
+    def stop(self) -> None:
+        for msg in self.frames:
+            self.writer.on_message_received(msg)
+        self.frames.clear()
+        self.writer.stop()
+
+
 def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
     """A python-can SocketCAN bus on ``iface`` that receives only ForceCmd and EcuStatus."""
     if iface not in can_interfaces():
@@ -341,7 +384,7 @@ def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
     except BaseException:
         bus.shutdown()
         raise
-    link = FirmwareLink(bus, iface, writer, realtime=realtime, period_s=period_s,
+    link = FirmwareLink(bus, iface, DeferredLog(writer), realtime=realtime, period_s=period_s,
                         timeout_s=timeout_s, db=db)
     if ecu_timeout_ms is None and not realtime:
         ecu_timeout_ms = LOCKSTEP_ECU_TIMEOUT_MS

@@ -13,6 +13,10 @@ ideal actuator of the design model the applied force is u_k and z̈s = acc_row·
 (``hil.sim.plant.PlantSpec``) may differ from the design's car. The float reference design runs in
 its own closed loop on the same plant, road samples and sensor-noise samples, so its difference
 from the run under test is that controller's arithmetic and transport alone.
+
+The design's own car (linear, ideal actuator, no body load) runs on a precomputed per-period map
+(:class:`PeriodUpdate`): the loop then does only the link's step and a 4-state update. Every other
+plant steps through its ``outputs``/``advance`` (:class:`_Loop`).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import io
 import json
 import math
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -31,7 +36,7 @@ from codegen.files import write_bytes_atomic, write_json
 from codegen.inputs.vehicle import Vehicle
 from hil.sim import metrics
 from hil.sim.controllers import ControllerLink
-from hil.sim.plant import PlantSpec
+from hil.sim.plant import PlantSpec, QuarterCar
 from hil.sim.scenarios import Scenario
 from hil.sim.sensors import SensorSet
 
@@ -63,7 +68,7 @@ class Trace:
 
 
 class _Loop:
-    """A plant, its sensors' readings and one controller link."""
+    """A plant of any kind, its sensors' readings and one controller link, period by period."""
 
     def __init__(self, plant: PlantSpec, link: ControllerLink, sensors: SensorSet, n: int,
                  substeps: int, scenario: Scenario) -> None:
@@ -72,7 +77,7 @@ class _Loop:
         self.sensors = sensors
         self.rec = np.zeros((len(fields(Trace)), n))
 
-    def step(self, k: int, noise: np.ndarray, road: np.ndarray) -> None:
+    def step(self, k: int, noise: tuple[float, float], road: np.ndarray) -> None:
         x = self.plant.x
         _, defl = self.sensors.deflection.read(float(x[0]), float(noise[0]))
         _, acc = self.sensors.acceleration.read(self.plant.sensed_acc(), float(noise[1]))
@@ -83,8 +88,115 @@ class _Loop:
         self.rec[:, k] = (*out[:4], u, defl, acc, *out[4:])
         self.plant.advance(u, road)
 
-    def trace(self) -> Trace:
+    def run(self, road: np.ndarray, noise: list[tuple[float, float]], substeps: int,
+            progress: Progress | None) -> Trace:
+        n = self.rec.shape[1]
+        report_every = max(1, n // 100)
+        for k in range(n):
+            self.step(k, noise[k], road[k * substeps:(k + 1) * substeps + 1])
+            if progress is not None and (k % report_every == 0 or k == n - 1):
+                progress(k + 1, n)
         return Trace(*self.rec)
+
+
+@dataclass(frozen=True)
+class PeriodUpdate:
+    """The plant over one controller period as one precomputed affine map.
+
+    With the force held at u_k and the road a straight line between its sub-step samples, the m
+    plant steps x ← Φ x + Γ_f u + Γ_r ż_r,j of a period compose to::
+
+        x_{k+1} = Φᵐ x_k + (Σ_{j<m} Φʲ Γ_f) u_k + r_k,    r_k = Σ_{j<m} Φ^(m−1−j) Γ_r ż_r,k,j
+
+    ``r`` (the road's part, which does not depend on the controller) is formed for every period
+    at once before the loop, so the loop only does the 4 × 4 update with the force.
+    """
+
+    phi: tuple[tuple[float, ...], ...]   # Φᵐ, row by row
+    gamma: tuple[float, ...]             # Σ Φʲ Γ_f
+    road: list[tuple[float, ...]]        # r_k for every period k
+
+    @classmethod
+    def build(cls, plant: QuarterCar, road: np.ndarray, n: int) -> PeriodUpdate:
+        m = plant.substeps
+        slopes = np.diff(road[: n * m + 1]).reshape(n, m) / plant.h
+        phi_t, gamma_f = np.eye(4), np.zeros(4)
+        r = np.zeros((n, 4))
+        for j in range(m):
+            gamma_f = plant.phi @ gamma_f + plant.gamma[:, 0]
+            phi_t = plant.phi @ phi_t
+            r = r @ plant.phi.T + slopes[:, j:j + 1] * plant.gamma[:, 1]
+        return cls(tuple(map(tuple, phi_t.tolist())), tuple(gamma_f.tolist()),
+                   list(map(tuple, r.tolist())))
+
+
+class _WholeStep:
+    """begin_step/end_step of a link that has only step(): the force is there at once."""
+
+    def __init__(self, link: ControllerLink) -> None:
+        self._step = link.step
+        self._force = 0.0
+
+    def begin_step(self, susp_defl_m: float, body_acc_m_s2: float) -> None:
+        self._force = self._step(susp_defl_m, body_acc_m_s2)
+
+    def end_step(self) -> float:
+        return self._force
+
+
+def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
+                 sensors: SensorSet, noise: list[tuple[float, float]],
+                 progress: Progress | None) -> Trace:
+    """One controller on the plant for every period of ``update``; the sampled signals.
+
+    The per-period work is the link's step and the 4-state update in plain floats (numpy's call
+    overhead dominates at this size); what follows from the recorded columns is formed after the
+    loop, vectorised. A link with ``begin_step``/``end_step`` (the firmware over CAN) gets the
+    sensor frame first, and the part of the update that needs no force, Φᵐ x_k + r_k, is done while
+    the ECU computes.
+    """
+    n = len(update.road)
+    f_max = plant.vehicle.f_max
+    (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), (p30, p31, p32, p33) = \
+        update.phi
+    g0, g1, g2, g3 = update.gamma
+    a0, a1, a2, a3 = (float(v) for v in plant.acc_row)
+    inv_ms = 1.0 / plant.vehicle.ms
+    read_defl, read_acc = sensors.deflection.read, sensors.acceleration.read
+    split = link if hasattr(link, "begin_step") and hasattr(link, "end_step") else _WholeStep(link)
+    begin, end, name = split.begin_step, split.end_step, link.name
+    x0, x1, x2, x3 = (float(v) for v in plant.x)
+    u = 0.0
+    rec = []
+    record = rec.append
+    report_every = max(1, n // 100)
+    for k, ((r0, r1, r2, r3), (n_defl, n_acc)) in enumerate(zip(update.road, noise,
+                                                                 strict=True)):
+        acc_free = a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
+        _, defl = read_defl(x0, n_defl)
+        _, acc = read_acc(acc_free + u * inv_ms, n_acc)  # the force of the last period acts
+        begin(defl, acc)
+        record_x0, record_x2 = x0, x2
+        x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + r0,
+                          p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + r1,
+                          p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + r2,
+                          p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + r3)
+        u = float(end())
+        if not math.isfinite(u):
+            raise ArithmeticError(f"controller {name}: non-finite force at step {k}")
+        a = min(max(u, -f_max), f_max)  # the actuator saturates, as the plant's does
+        record((acc_free, record_x0, record_x2, u, a, defl, acc))
+        x0, x1, x2, x3 = x0 + g0 * a, x1 + g1 * a, x2 + g2 * a, x3 + g3 * a
+        u = a
+        if progress is not None and (k % report_every == 0 or k == n - 1):
+            progress(k + 1, n)
+    acc_free, susp_defl, tire_defl, force, applied, defl_reading, acc_reading = \
+        np.array(rec, dtype=float).reshape(n, 7).T
+    kt = plant.vehicle.kt
+    return Trace(body_acc=acc_free + applied * inv_ms, susp_defl=susp_defl, tire_defl=tire_defl,
+                 tire_load=kt * tire_defl, force=force, defl_reading=defl_reading,
+                 acc_reading=acc_reading, applied_force=applied,
+                 tire_force=plant.static_tire - kt * tire_defl, stop_force=np.zeros(n))
 
 
 def sample_count(duration: float, dt: float) -> int:
@@ -114,34 +226,77 @@ def simulate(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], 
     traces : list of Trace
         One per link, in order.
     """
+    t, zr, traces, _ = _simulate_timed(scenario, vehicle, links, duration=duration, seed=seed,
+                                       sensors=sensors, substeps=substeps, progress=progress,
+                                       plant=plant)
+    return t, zr, traces
+
+
+def _on_period_map(plant: PlantSpec, scenario: Scenario) -> bool:
+    """Can this plant run on :class:`PeriodUpdate` (linear, ideal actuator, no body load)?"""
+    act = plant.actuator
+    return (plant.kind == "linear" and scenario.load is None and act.delay_samples == 0
+            and math.isinf(act.bandwidth_hz))
+
+
+def _simulate_timed(scenario: Scenario, vehicle: Vehicle, links: list[ControllerLink], *,
+                    duration: float, seed: int, sensors: SensorSet, substeps: int,
+                    progress: Progress | None, plant: PlantSpec | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, list[Trace], list[float]]:
+    """:func:`simulate`, and the wall seconds of the set-up (road, noise, plant maps) and of
+    each link's loop."""
+    started = time.monotonic()
     dt = vehicle.dt
     n = sample_count(duration, dt)
     fine_t = np.arange(n * substeps + 1) * (dt / substeps)
     road = scenario.road.sample(fine_t, seed)
-    noise = sensors.noise(n, seed)
+    noise = list(map(tuple, sensors.noise(n, seed).tolist()))
     plant = plant or PlantSpec(vehicle)
-    loops = [_Loop(plant, link, sensors, n, substeps, scenario) for link in links]
-    report_every = max(1, n // 100)
-    for k in range(n):
-        period_road = road[k * substeps:(k + 1) * substeps + 1]
-        for loop in loops:
-            loop.step(k, noise[k], period_road)
-        if progress is not None and (k % report_every == 0 or k == n - 1):
-            progress(k + 1, n)
-    return fine_t[:-1:substeps], road[:-1:substeps], [loop.trace() for loop in loops]
+    fast = _on_period_map(plant, scenario)
+    update = PeriodUpdate.build(QuarterCar(plant.vehicle, substeps), road, n) if fast else None
+    seconds = [time.monotonic() - started]
+    # The loops do not interact: each runs whole, the first (the one under test) with progress.
+    traces = []
+    for i, link in enumerate(links):
+        started = time.monotonic()
+        shown = progress if i == 0 else None
+        if fast:
+            traces.append(_closed_loop(link, QuarterCar(plant.vehicle, substeps), update,
+                                       sensors, noise, shown))
+        else:
+            traces.append(_Loop(plant, link, sensors, n, substeps, scenario).run(
+                road, noise, substeps, shown))
+        seconds.append(time.monotonic() - started)
+    return fine_t[:-1:substeps], road[:-1:substeps], traces, seconds
 
 
-def progress_bar(label: str, stream=sys.stderr) -> Progress:
-    """A one-line text progress bar on ``stream`` (redrawn in place)."""
+def progress_bar(label: str, stream=sys.stderr, clock: Callable[[], float] = time.monotonic
+                 ) -> Progress:
+    """A one-line text progress bar with the rate in steps/s on ``stream`` (redrawn in place)."""
+    started = clock()
+
     def show(done: int, total: int) -> None:
         width = 30
         filled = width * done // total
+        elapsed = clock() - started
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = f"{(total - done) / rate:5.0f} s left" if rate > 0 and done < total else " " * 11
         stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] "
-                     f"{100 * done // total:3d}%")
+                     f"{100 * done // total:3d}% {rate:7.0f} steps/s {eta}")
         if done == total:
             stream.write("\n")
         stream.flush()
     return show
+
+
+def summary_line(result: dict) -> str:
+    """One line on a finished run: steps, wall time and rate of its loop, frames, RMS acc."""
+    wall, frames = result["wall"], result["frames"]
+    bus = (f", {frames['sent']} frames sent, {frames['lost']} lost, {frames['e2e_errors']} E2E "
+           "errors" if frames.get("sent") else "")
+    return (f"{result['scenario']}/{result['controller']}: {wall['steps']} steps in "
+            f"{wall['loop_s']:.1f} s ({wall['steps_per_s']:.0f} steps/s){bus}; RMS body acc "
+            f"{result['rms']['body_acc']:.3f} m/s²")
 
 
 def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
@@ -193,8 +348,9 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     plant = plant or PlantSpec(vehicle)
     car = plant.vehicle
     links = [link] if reference is None else [link, reference]
-    t, zr, traces = simulate(scenario, vehicle, links, duration=duration, seed=seed,
-                             sensors=sensors, substeps=substeps, progress=progress, plant=plant)
+    t, zr, traces, seconds = _simulate_timed(scenario, vehicle, links, duration=duration,
+                                             seed=seed, sensors=sensors, substeps=substeps,
+                                             progress=progress, plant=plant)
     main = traces[0]
     rms_values, peak_values = metrics.summary(main.signals())
     frames = dict(link.frames())
@@ -212,6 +368,10 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
         "frames": frames,
         "reference": None,
         "timing": link.timing(),
+        # The bench's speed, not a result of the run: wall seconds of the set-up before the
+        # loops and of the loop under test (``steps_per_s`` is its rate).
+        "wall": {"steps": int(t.size), "setup_s": seconds[0], "loop_s": seconds[1],
+                 "steps_per_s": t.size / seconds[1]},
         "ecu_status": ecu_status,
         "title": scenario.title,
         "seed": seed,
@@ -228,18 +388,49 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     ref_trace = main if link.name == "float" and reference is None else None
     if reference is not None:
         ref_trace = traces[1]
-    if ref_trace is not None:
-        ref_rms = metrics.rms(ref_trace.body_acc)
-        rel = metrics.relative_error(rms_values["body_acc"], ref_rms)
-        result["reference"] = {"controller": "float", "rms_body_acc": ref_rms,
-                               "rel_err": rel if math.isfinite(rel) else None,
-                               "rms": metrics.summary(ref_trace.signals())[0]}
     arrays = {"t": t, "zr": zr, **vars(main)}
     if ref_trace is not None:
-        arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
+        _attach_reference(result, arrays, ref_trace)
     write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return add_plots(out_dir, vehicle) if plots else result
+
+
+def _attach_reference(result: dict, arrays: dict, ref_trace: Trace) -> None:
+    """The float design's run into the metrics (``reference``) and the arrays (``ref_*``)."""
+    ref_rms = metrics.rms(ref_trace.body_acc)
+    rel = metrics.relative_error(result["rms"]["body_acc"], ref_rms)
+    result["reference"] = {"controller": "float", "rms_body_acc": ref_rms,
+                           "rel_err": rel if math.isfinite(rel) else None,
+                           "rms": metrics.summary(ref_trace.signals())[0]}
+    arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
+
+
+def add_reference(out_dir: str | Path, scenario: Scenario, vehicle: Vehicle,
+                  reference: ControllerLink, sensors: SensorSet,
+                  plant: PlantSpec | None = None) -> dict:
+    """Run the float ``reference`` on a finished run's road and noise; add it to its results.
+
+    A run over the bus in the VM leaves the reference, which needs no bus, to the host: the same
+    scenario, seed, sub-steps and sensors give the same road and noise samples here. Returns the
+    updated metrics.
+    """
+    out_dir = Path(out_dir)
+    result = json.loads((out_dir / "metrics.json").read_text(encoding="utf-8"))
+    plant = plant or PlantSpec(vehicle)
+    if (result["scenario"] != scenario.name or result["sensors"] != sensors.describe()
+            or result.get("plant", plant.describe()) != plant.describe()):
+        raise RunError(f"{out_dir}: the run was made with another scenario or other sensors "
+                       "or plant than its reference would be")
+    _, _, [ref_trace] = simulate(scenario, vehicle, [reference], duration=result["duration_s"],
+                                 seed=result["seed"], sensors=sensors,
+                                 substeps=result["substeps"], plant=plant)
+    with np.load(out_dir / "trace.npz") as npz:
+        arrays = dict(npz)
+    _attach_reference(result, arrays, ref_trace)
+    write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
+    _write_metrics(out_dir, result)
+    return result
 
 
 def _write_metrics(out_dir: Path, result: dict) -> None:

@@ -10,7 +10,7 @@ Instructions: the first ``--rows`` rows of one golden sequence go through the cr
 on QEMU mps2-an386 with ``-singlestep -d exec,nochain``: every executed instruction is its own
 translation block and is logged once, so the log is the exact instruction trace. The count of a
 call of f runs from the instruction at f's entry up to, not including, the first instruction
-at the return address of the bl/blx that called it (callees such as fixed_rshr are included)::
+at the return address of the bl/blx that called it (callees included)::
 
     n(call) = #{trace lines from pc == f.start until pc == call site + its size}
 
@@ -159,6 +159,12 @@ def summary(values: list[int]) -> dict[str, float | int]:
             "max": max(values)}
 
 
+def mean_without(per_call: list[int], by_function: Counter[str], part: str) -> float:
+    """Mean instructions per call less those spent in functions whose name contains ``part``."""
+    spent = sum(c for f, c in by_function.items() if part in f)
+    return round((sum(per_call) - spent) / len(per_call), 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tests.cortex_m4.bench_cross",
                                      description=__doc__.splitlines()[0])
@@ -254,6 +260,11 @@ def main(argv: list[str] | None = None) -> int:
         "target_instructions_by_function": {
             n: {f: round(c / len(counts[n]), 1) for f, c in calls.by_function[n].most_common()}
             for n in FUNCTIONS},
+        # Per call without the E2E CRC's functions (being replaced by a table-driven CRC), and
+        # the targets of the per-frame path on this core.
+        "target_instructions_excluding_crc": {
+            n: mean_without(counts[n], calls.by_function[n], "crc") for n in FUNCTIONS},
+        "target_instruction_goals": {"ctrl_step": 300, "ecu_on_frame": 700},
         "sequence": {"file": str(chosen), "rows": rows},
         "method": "QEMU mps2-an386 -singlestep -d exec,nochain: exact executed-instruction trace "
                   "of the cross-test harness (same -Os objects as the ECU image); instructions "

@@ -47,6 +47,9 @@ endif
 M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(M4_GEN_DIR)/controller_tables.c \
                $(M4_GEN_DIR)/suspension.c
 M4_CORE_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CORE_SRC))
+# The core is the per-frame path: built for speed as on the host (FW_OPT: ctrl_step's loops over
+# the generated tables' dimensions completely unrolled into SMLALs); the port for size.
+$(M4_CORE_OBJ): M4_CFLAGS += $(FW_OPT)
 # The board's main.c is compiled once per run mode (obj/mode-<mode>/); the rest is shared.
 M4_ECU_SRC  := $(addprefix $(M4_DIR)/,startup.c systick.c) \
                $(addprefix $(M4_BOARD)/,vectors.c clock.c tim2_clock.c bxcan.c bxcan_codec.c hal.c)
