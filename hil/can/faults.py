@@ -487,9 +487,10 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     else:
         checks["no_failsafe"] = not late and "FAILSAFE" not in modes
         if kind.dead is not None:
-            # The actuator's E2E check may refuse the new ECU's first ForceCmd: its counter
-            # restarts at 0, which is WRONG_SEQUENCE unless it happens to follow on.
-            checks["active_at_restart"] = measured["recovery_periods"] in (1, 2)
+            # The actuator's E2E check may refuse the new ECU's first ForceCmds: its counter
+            # restarts at 0, which is WRONG_SEQUENCE unless it happens to follow on, and Profile 1
+            # then wants SyncCounterInit (1) good frames (SYNC) before it accepts again.
+            checks["active_at_restart"] = measured["recovery_periods"] in (1, 2, 3)
     return {"kind": kind.name, "injected": kind.injected, "expected": kind.expected,
             "informational": kind.informational, "onset_period": onset,
             "measured": measured, "checks": checks, "passed": all(checks.values())}

@@ -7,13 +7,13 @@ import random
 import cantools
 import pytest
 
+from codegen.inputs.protocol import load_database
 from hil.can.codec import CodecError, FrameCodec
-from hil.can.link import DBC_PATH
 
 
 @pytest.fixture(scope="module")
 def db():
-    return cantools.database.load_file(str(DBC_PATH))
+    return load_database()
 
 
 def random_raw(signal, rng: random.Random) -> int:
