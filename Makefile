@@ -56,7 +56,7 @@ include report/report.mk
 demo: system-deps $(VENV_STAMP) regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
-lint: $(VENV_STAMP)
+lint: $(VENV_STAMP) lint-c
 	$(VENV)/bin/ruff check codegen hil bench report tests
 
 test: system-deps lint test-layout regen-check report-check test-codegen test-firmware fuzz-smoke \

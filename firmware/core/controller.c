@@ -8,7 +8,7 @@
 /* Largest |x_j| (sat32), |y_j| (int16 DBC signals) the overflow bound assumes. */
 #define STATE_BOUND (UINT64_C(1) << 31)
 #define INPUT_BOUND (UINT64_C(1) << 15)
-#define SUM_LIMIT (UINT64_C(1) << 63)
+#define SUM_LIMIT   (UINT64_C(1) << 63)
 
 /* |c| as uint64 (well defined for INT32_MIN too). */
 static uint64_t magnitude(int32_t c)
@@ -27,8 +27,8 @@ static bool add_bound(uint64_t *sum, int32_t c, uint64_t bound)
 /* The l1 bound of 2^(shift-1) + sum_j coef[j] * w[j] over w = [x (nx), y (ny), u (with_u)] stays
  * below 2^63, so no int64 accumulation in ctrl_step can overflow, and neither can its rounding
  * (fixed_rshr_sat32's precondition). */
-static bool row_fits(const int32_t *coef, unsigned nx, unsigned ny, bool with_u, int32_t force_limit,
-                     uint8_t shift)
+static bool row_fits(const int32_t *coef, unsigned nx, unsigned ny, bool with_u,
+                     int32_t force_limit, uint8_t shift)
 {
     uint64_t sum = (shift == 0u) ? 0u : (UINT64_C(1) << (shift - 1u));
     bool fits = true;
@@ -101,9 +101,9 @@ static inline int64_t dot_state_input(const int32_t *coef, const int32_t *x, uns
 static inline int32_t step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], unsigned nx,
                            unsigned ny, uint8_t out_shift, const uint8_t state_shift[])
 {
-    const int32_t u = fixed_clamp(
-        fixed_rshr_sat32(dot_state_input(t->out_coef, s->x, nx, y, ny), out_shift),
-        t->force_limit_raw);
+    const int32_t u =
+        fixed_clamp(fixed_rshr_sat32(dot_state_input(t->out_coef, s->x, nx, y, ny), out_shift),
+                    t->force_limit_raw);
     const unsigned row_len = nx + ny + 1u;
     int32_t next[CTRL_MAX_STATES];
     for (unsigned i = 0; i < nx; ++i) {

@@ -19,10 +19,10 @@
 
 typedef struct {
     uint8_t nx, ny;
-    const int32_t *out_coef;     /* nx + ny */
+    const int32_t *out_coef; /* nx + ny */
     uint8_t out_shift;
-    const int32_t *state_coef;   /* nx rows of nx + ny + 1, row major */
-    const uint8_t *state_shift;  /* nx */
+    const int32_t *state_coef;  /* nx rows of nx + ny + 1, row major */
+    const uint8_t *state_shift; /* nx */
     int32_t force_limit_raw;
 } ctrl_tables_t;
 

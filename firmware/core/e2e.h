@@ -16,19 +16,19 @@
 #include <stdint.h>
 
 #define E2E_COUNTER_MODULUS 15u /* counter 0..14, then 0; 15 is never sent */
-#define E2E_MAX_COUNTER 14u     /* also the ceiling of the receiver's MaxDeltaCounter */
-#define E2E_FRAME_LEN 8u
+#define E2E_MAX_COUNTER     14u /* also the ceiling of the receiver's MaxDeltaCounter */
+#define E2E_FRAME_LEN       8u
 
 /* Receiver statuses, E2E_P01CheckStatusType. */
 typedef enum {
-    E2E_OK = 0,          /* delta 1 */
-    E2E_OK_SOME_LOST,    /* 2 <= delta <= MaxDeltaCounter: delta - 1 frames lost */
-    E2E_WRONG_SEQUENCE,  /* delta > MaxDeltaCounter */
-    E2E_REPEATED,        /* delta 0 */
-    E2E_WRONG_CRC,       /* CRC mismatch, a length other than 8, or a counter of 15 */
-    E2E_NO_NEW_DATA,     /* e2e_check_no_data(): nothing received this period */
-    E2E_INITIAL,         /* first frame with a good CRC after e2e_receiver_reset() */
-    E2E_SYNC             /* counter continuous again, but fewer than SyncCounterInit such frames
+    E2E_OK = 0,         /* delta 1 */
+    E2E_OK_SOME_LOST,   /* 2 <= delta <= MaxDeltaCounter: delta - 1 frames lost */
+    E2E_WRONG_SEQUENCE, /* delta > MaxDeltaCounter */
+    E2E_REPEATED,       /* delta 0 */
+    E2E_WRONG_CRC,      /* CRC mismatch, a length other than 8, or a counter of 15 */
+    E2E_NO_NEW_DATA,    /* e2e_check_no_data(): nothing received this period */
+    E2E_INITIAL,        /* first frame with a good CRC after e2e_receiver_reset() */
+    E2E_SYNC            /* counter continuous again, but fewer than SyncCounterInit such frames
                           * since a wrong sequence or a long run of no new / repeated data */
 } e2e_status_t;
 
@@ -40,7 +40,7 @@ typedef struct {
 } e2e_config_t;
 
 typedef struct {
-    uint8_t counter;     /* next counter to send, 0..14 */
+    uint8_t counter; /* next counter to send, 0..14 */
 } e2e_sender_t;
 
 /* E2E_P01CheckStateType. */

@@ -13,10 +13,10 @@
 #include "hal.h"
 #include "supervisor.h"
 
-#define ECU_STATUS_PERIOD PROTO_STATUS_PERIOD_STEPS /* control steps between EcuStatus frames */
-#define ECU_FAILSAFE_RAMP_US 20000u /* force reaches zero within this after a fault */
+#define ECU_STATUS_PERIOD       PROTO_STATUS_PERIOD_STEPS /* control steps between EcuStatus frames */
+#define ECU_FAILSAFE_RAMP_US    20000u /* force reaches zero within this after a fault */
 #define ECU_MAX_FRAMES_PER_TICK 16u /* periodic mode: frames drained per tick (bounds the step) */
-#define ECU_NUM_INPUTS 2u           /* y = [SuspDefl, BodyAcc] raw */
+#define ECU_NUM_INPUTS          2u  /* y = [SuspDefl, BodyAcc] raw */
 
 typedef enum { ECU_TRIGGERED = 0, ECU_PERIODIC = 1 } ecu_run_mode_t;
 
@@ -40,11 +40,11 @@ typedef struct {
     uint8_t echo_counter;           /* alive counter of the sensor frame being answered */
     uint8_t crc_errors_in_gap;      /* wrong-CRC frames since the receiver's reference counter */
     uint8_t steps_to_status;
-    uint32_t last_frame_us;         /* time of the last sensor frame (watchdog) */
+    uint32_t last_frame_us; /* time of the last sensor frame (watchdog) */
     uint32_t last_tick_us;
     bool ticked;
-    uint32_t steps;                 /* control steps run, saturating */
-    uint32_t tx_failures;           /* frames hal_can_send() refused, saturating */
+    uint32_t steps;       /* control steps run, saturating */
+    uint32_t tx_failures; /* frames hal_can_send() refused, saturating */
 } ecu_t;
 
 /* false (and the ECU unusable) when the tables fail ctrl_tables_valid(), do not have

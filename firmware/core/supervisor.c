@@ -5,9 +5,11 @@
  * it raises, and the flags fit the uint8_t it keeps them in. A mode or fault kind added to the
  * DBC stops the build here until the supervisor handles it. */
 typedef char sup_modes_are_the_dbc_modes[(PROTO_ECU_MODE_COUNT == 4u) ? 1 : -1];
-typedef char sup_raises_every_dbc_fault[((SUP_FAULT_SENSOR_TIMEOUT | SUP_FAULT_CRC | SUP_FAULT_SEQUENCE
-                                          | SUP_FAULT_RANGE | SUP_FAULT_OVERRUN | SUP_FAULT_REPEATED)
-                                         == PROTO_FAULT_ALL) ? 1 : -1];
+typedef char sup_raises_every_dbc_fault[((SUP_FAULT_SENSOR_TIMEOUT | SUP_FAULT_CRC |
+                                          SUP_FAULT_SEQUENCE | SUP_FAULT_RANGE | SUP_FAULT_OVERRUN |
+                                          SUP_FAULT_REPEATED) == PROTO_FAULT_ALL)
+                                            ? 1
+                                            : -1];
 typedef char sup_faults_fit_uint8[(PROTO_FAULT_ALL <= UINT8_MAX) ? 1 : -1];
 
 static uint16_t add_sat16(uint16_t a, unsigned n)
@@ -55,8 +57,9 @@ void sup_init(supervisor_t *s, uint16_t recovery_periods)
     s->crc_history = 0;
     s->repeat_history = 0;
     s->good_run = 0;
-    s->recovery_periods =
-        (recovery_periods < SUP_RECOVERY_MIN_PERIODS) ? (uint16_t)SUP_RECOVERY_MIN_PERIODS : recovery_periods;
+    s->recovery_periods = (recovery_periods < SUP_RECOVERY_MIN_PERIODS)
+                              ? (uint16_t)SUP_RECOVERY_MIN_PERIODS
+                              : recovery_periods;
     s->rejected = 0;
     s->missed = 0;
     s->overruns = 0;

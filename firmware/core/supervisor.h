@@ -34,37 +34,37 @@ typedef enum {
 #define SUP_FAULT_OVERRUN        PROTO_FAULT_LOOP_OVERRUN
 #define SUP_FAULT_REPEATED       PROTO_FAULT_REPEATED_FRAMES
 
-#define SUP_MISSING_LIMIT 3u    /* consecutive periods without a usable sample -> fail-safe */
-#define SUP_ERROR_WINDOW 16u    /* frames in the CRC / repeated-frame history */
-#define SUP_ERROR_LIMIT 3u      /* more than this many in the window -> fail-safe */
+#define SUP_MISSING_LIMIT        3u  /* consecutive periods without a usable sample -> fail-safe */
+#define SUP_ERROR_WINDOW         16u /* frames in the CRC / repeated-frame history */
+#define SUP_ERROR_LIMIT          3u  /* more than this many in the window -> fail-safe */
 #define SUP_RECOVERY_MIN_PERIODS 50u
 
 /* What one control period brought. */
 typedef enum {
-    SUP_PERIOD_NEW_SAMPLE,  /* at least one frame accepted */
-    SUP_PERIOD_REJECTED,    /* frames arrived, none usable */
-    SUP_PERIOD_NO_FRAME     /* nothing arrived (E2E NO_NEW_DATA) */
+    SUP_PERIOD_NEW_SAMPLE, /* at least one frame accepted */
+    SUP_PERIOD_REJECTED,   /* frames arrived, none usable */
+    SUP_PERIOD_NO_FRAME    /* nothing arrived (E2E NO_NEW_DATA) */
 } sup_period_t;
 
 /* What the ECU does with the controller this period. */
 typedef enum {
-    SUP_RUN,        /* step with the newest accepted sample (held for at most 2 periods) */
-    SUP_RUN_RESET,  /* reset the controller state to x = 0, then step with this period's sample */
-    SUP_RAMP        /* controller idle, force ramps towards zero */
+    SUP_RUN,       /* step with the newest accepted sample (held for at most 2 periods) */
+    SUP_RUN_RESET, /* reset the controller state to x = 0, then step with this period's sample */
+    SUP_RAMP       /* controller idle, force ramps towards zero */
 } sup_action_t;
 
 typedef struct {
     sup_mode_t mode;
-    uint8_t cause;            /* fault flags that put the ECU in FAILSAFE (kept until ACTIVE) */
-    uint8_t events;           /* fault flags seen since the last sup_take_flags() */
-    uint8_t missing_run;      /* consecutive periods without a usable sample (saturating) */
-    uint16_t crc_history;     /* bit i: the i-th latest frame had a wrong CRC */
-    uint16_t repeat_history;  /* bit i: the i-th latest frame was repeated */
-    uint16_t good_run;        /* RECOVERY: consecutive good periods */
+    uint8_t cause;           /* fault flags that put the ECU in FAILSAFE (kept until ACTIVE) */
+    uint8_t events;          /* fault flags seen since the last sup_take_flags() */
+    uint8_t missing_run;     /* consecutive periods without a usable sample (saturating) */
+    uint16_t crc_history;    /* bit i: the i-th latest frame had a wrong CRC */
+    uint16_t repeat_history; /* bit i: the i-th latest frame was repeated */
+    uint16_t good_run;       /* RECOVERY: consecutive good periods */
     uint16_t recovery_periods;
-    uint16_t rejected;        /* EcuStatus.RejectedFrames, saturating */
-    uint16_t missed;          /* EcuStatus.MissedFrames, saturating */
-    uint8_t overruns;         /* EcuStatus.Overruns, saturating */
+    uint16_t rejected; /* EcuStatus.RejectedFrames, saturating */
+    uint16_t missed;   /* EcuStatus.MissedFrames, saturating */
+    uint8_t overruns;  /* EcuStatus.Overruns, saturating */
 } supervisor_t;
 
 /* recovery_periods: good periods needed in RECOVERY (raised to SUP_RECOVERY_MIN_PERIODS). */

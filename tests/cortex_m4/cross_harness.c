@@ -250,10 +250,10 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
         return 2;
     }
 
-    static const ecu_config_t triggered_config = {
-        ECU_TRIGGERED, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
-    static const ecu_config_t periodic_config = {
-        ECU_PERIODIC, CTRL_SAMPLE_PERIOD_US, SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
+    static const ecu_config_t triggered_config = {ECU_TRIGGERED, CTRL_SAMPLE_PERIOD_US,
+                                                  SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
+    static const ecu_config_t periodic_config = {ECU_PERIODIC, CTRL_SAMPLE_PERIOD_US,
+                                                 SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
     mock_hal_reset();
     ctrl_reset(&state);
     if (!ecu_init(&triggered, &ctrl_tables, &triggered_config) ||

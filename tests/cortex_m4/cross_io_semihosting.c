@@ -6,7 +6,7 @@
 /* Stack bounds from the linker script; the free part is painted so the run's deepest use can be
  * read back at the end (the harness frames included, so an upper bound for the core's). */
 extern uint32_t _sstack, _estack;
-#define STACK_PAINT 0x5AC3A55Au
+#define STACK_PAINT        0x5AC3A55Au
 #define STACK_MARGIN_WORDS 16u
 
 static int32_t console = -1;

@@ -101,8 +101,9 @@ int sh_args(char ***argv)
     int argc = 0;
 
     if (sh_get_cmdline(cmdline, sizeof cmdline) != 0) {
-        sh_print(sh_open(":tt", SH_MODE_WRITE_BINARY),
-                 "FAIL: semihosting SYS_GET_CMDLINE failed (QEMU needs -semihosting-config arg=...)\n");
+        sh_print(
+            sh_open(":tt", SH_MODE_WRITE_BINARY),
+            "FAIL: semihosting SYS_GET_CMDLINE failed (QEMU needs -semihosting-config arg=...)\n");
         sh_exit(2);
     }
     /* Arguments are separated by single spaces (QEMU joins the arg= values that way). */

@@ -9,10 +9,10 @@
 #include "semihosting.h"
 #include "systick.h"
 
-#define MPS2_CORE_HZ 25000000u   /* AN386 system clock, which drives SysTick's CLKSOURCE = 1 */
-#define PERIOD_US 1000u
+#define MPS2_CORE_HZ 25000000u /* AN386 system clock, which drives SysTick's CLKSOURCE = 1 */
+#define PERIOD_US    1000u
 #define TICKS_WANTED 50u
-#define SPIN_LIMIT 20000000u
+#define SPIN_LIMIT   20000000u
 
 extern const uintptr_t core_vectors[16];
 
@@ -36,8 +36,8 @@ static void check(bool ok, const char *what)
     }
 }
 
-static uint32_t initialised = 0x12345678u;   /* .data */
-static uint32_t zeroed;                      /* .bss */
+static uint32_t initialised = 0x12345678u; /* .data */
+static uint32_t zeroed;                    /* .bss */
 
 int main(void)
 {

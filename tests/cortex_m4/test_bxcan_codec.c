@@ -61,7 +61,7 @@ static void test_timing_500k_and_125k(void)
     CHECK_EQ(t.sample_permille, 857);
     CHECK_EQ(bxcan_bit_timing(42000000u, 125000u, &t), 1);
     CHECK_EQ(rate_of(42000000u, &t), 125000u);
-    CHECK_EQ(t.sample_permille, 875);   /* 16 tq, 14/16 exactly */
+    CHECK_EQ(t.sample_permille, 875); /* 16 tq, 14/16 exactly */
     CHECK_EQ(1u + t.ts1 + t.ts2, 16u);
 }
 
@@ -69,8 +69,8 @@ static void test_timing_impossible(void)
 {
     bxcan_timing_t t;
     CHECK_EQ(bxcan_bit_timing(42000000u, 0u, &t), 0);
-    CHECK_EQ(bxcan_bit_timing(42000000u, 33000u, &t), 0);     /* 1272.7 clocks per bit */
-    CHECK_EQ(bxcan_bit_timing(42000000u, 6000000u, &t), 0);   /* 7 clocks: under 8 tq */
+    CHECK_EQ(bxcan_bit_timing(42000000u, 33000u, &t), 0);   /* 1272.7 clocks per bit */
+    CHECK_EQ(bxcan_bit_timing(42000000u, 6000000u, &t), 0); /* 7 clocks: under 8 tq */
 }
 
 static void test_mailbox_layout(void)
@@ -79,7 +79,7 @@ static void test_mailbox_layout(void)
     hal_can_frame_t in = {0x200u, 8u, {0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88}};
     memset(&box, 0xA5, sizeof box);
     bxcan_fill_mailbox(&box, &in);
-    CHECK_EQ(box.IR, 0x200u << 21);        /* STID, IDE = RTR = TXRQ = 0 */
+    CHECK_EQ(box.IR, 0x200u << 21); /* STID, IDE = RTR = TXRQ = 0 */
     CHECK_EQ(box.DTR, 8u);
     CHECK_EQ(box.DLR, 0x44332211u);
     CHECK_EQ(box.DHR, 0x88776655u);
@@ -88,7 +88,7 @@ static void test_mailbox_layout(void)
     bxcan_fill_mailbox(&box, &short_frame);
     CHECK_EQ(box.IR, 0xFFE00000u);
     CHECK_EQ(box.DTR, 3u);
-    CHECK_EQ(box.DLR, 0x00030201u);        /* bytes past the length are sent as zero */
+    CHECK_EQ(box.DLR, 0x00030201u); /* bytes past the length are sent as zero */
     CHECK_EQ(box.DHR, 0u);
 }
 
@@ -96,8 +96,8 @@ static void test_mailbox_read(void)
 {
     bxcan_mailbox_t box;
     hal_can_frame_t out;
-    box.IR = 0x100u << 21 | 0x2u;          /* bits below the STID (RTR here) are not the ID */
-    box.DTR = 0x0300u | 8u;                /* FMI 3 */
+    box.IR = 0x100u << 21 | 0x2u; /* bits below the STID (RTR here) are not the ID */
+    box.DTR = 0x0300u | 8u;       /* FMI 3 */
     box.DLR = 0x04030201u;
     box.DHR = 0x08070605u;
     bxcan_read_mailbox(&box, &out);
@@ -106,7 +106,7 @@ static void test_mailbox_read(void)
     for (unsigned i = 0; i < 8u; ++i) {
         CHECK_EQ(out.data[i], i + 1u);
     }
-    box.DTR = 12u;                         /* DLC 9..15 carry 8 bytes */
+    box.DTR = 12u; /* DLC 9..15 carry 8 bytes */
     bxcan_read_mailbox(&box, &out);
     CHECK_EQ(out.len, 8u);
 }

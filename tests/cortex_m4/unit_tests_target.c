@@ -6,7 +6,7 @@
 
 #include "semihosting.h"
 
-void initialise_monitor_handles(void);   /* librdimon: stdin/stdout/stderr on the host console */
+void initialise_monitor_handles(void); /* librdimon: stdin/stdout/stderr on the host console */
 int fw_tests_main(int argc, char **argv);
 
 int main(void)

@@ -89,8 +89,9 @@ static void golden_file(const char *path)
         testing_fail(__FILE__, __LINE__, "%s: |fixed - float| %.4f N at step %ld exceeds %.4f N",
                      path, r->max_error_N, r->max_error_step, options->float_bound_N);
     }
-    testing_note("%ld steps, %ld mismatches, max |fixed - float| = %.4f N at step %ld (bound %.4f N)",
-                 r->steps, r->mismatches, r->max_error_N, r->max_error_step, options->float_bound_N);
+    testing_note(
+        "%ld steps, %ld mismatches, max |fixed - float| = %.4f N at step %ld (bound %.4f N)",
+        r->steps, r->mismatches, r->max_error_N, r->max_error_step, options->float_bound_N);
 }
 
 static bool write_report(void)
@@ -104,9 +105,11 @@ static bool write_report(void)
     for (int i = 0; i < result_count; ++i) {
         const golden_result_t *r = &results[i];
         const char *base = strrchr(r->path, '/');
-        fprintf(f, "%s{\"file\": \"%s\", \"steps\": %ld, \"bit_exact\": %s, \"max_float_error_N\": %.6g}",
-                i ? ", " : "", base ? base + 1 : r->path, r->steps,
-                (r->readable && r->mismatches == 0 && r->steps > 0) ? "true" : "false", r->max_error_N);
+        fprintf(
+            f,
+            "%s{\"file\": \"%s\", \"steps\": %ld, \"bit_exact\": %s, \"max_float_error_N\": %.6g}",
+            i ? ", " : "", base ? base + 1 : r->path, r->steps,
+            (r->readable && r->mismatches == 0 && r->steps > 0) ? "true" : "false", r->max_error_N);
         worst = (r->max_error_N > worst) ? r->max_error_N : worst;
     }
     fprintf(f, "], \"max_float_error_N\": %.6g}\n", worst);

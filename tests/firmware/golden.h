@@ -6,8 +6,8 @@
 #include <stdbool.h>
 
 typedef struct {
-    double float_bound_N;     /* allowed |fixed - float| force */
-    const char *report_path;  /* JSON summary of the runs, or NULL */
+    double float_bound_N;    /* allowed |fixed - float| force */
+    const char *report_path; /* JSON summary of the runs, or NULL */
 } golden_options_t;
 
 /* One test per path; false only when the report cannot be written. */

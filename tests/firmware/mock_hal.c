@@ -18,10 +18,22 @@ void mock_hal_reset(void)
     tx_total = 0;
 }
 
-void mock_set_time(uint32_t us) { now_us = us; }
-void mock_advance(uint32_t us) { now_us += us; }
-void mock_set_time_per_call(uint32_t us) { per_call_us = us; }
-void mock_set_tx_refuse(bool refuse) { tx_refuse = refuse; }
+void mock_set_time(uint32_t us)
+{
+    now_us = us;
+}
+void mock_advance(uint32_t us)
+{
+    now_us += us;
+}
+void mock_set_time_per_call(uint32_t us)
+{
+    per_call_us = us;
+}
+void mock_set_tx_refuse(bool refuse)
+{
+    tx_refuse = refuse;
+}
 
 uint32_t hal_time_us(void)
 {
@@ -61,7 +73,10 @@ bool mock_rx_push(const hal_can_frame_t *frame)
     return true;
 }
 
-size_t mock_tx_count(void) { return tx_total; }
+size_t mock_tx_count(void)
+{
+    return tx_total;
+}
 
 const hal_can_frame_t *mock_tx(size_t index)
 {
@@ -69,4 +84,7 @@ const hal_can_frame_t *mock_tx(size_t index)
     return &tx_log[(first + index) % MOCK_QUEUE_LEN];
 }
 
-void mock_tx_clear(void) { tx_total = 0; }
+void mock_tx_clear(void)
+{
+    tx_total = 0;
+}

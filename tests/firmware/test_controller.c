@@ -28,7 +28,7 @@ static void test_step_worked_example(void)
     CHECK_EQ(ctrl_step(&s, &t, y2), 37); /* 32 + 3 + 2 */
     CHECK_EQ(s.x[0], 54);                /* (32 + 2 + 74) / 2 */
     CHECK_EQ(ctrl_step(&s, &t, y3), 54);
-    CHECK_EQ(s.x[0], 81);                /* (54 + 108) / 2 */
+    CHECK_EQ(s.x[0], 81); /* (54 + 108) / 2 */
 }
 
 static void test_state_update_uses_clamped_force(void)
@@ -76,7 +76,7 @@ static void test_saturation_of_state_and_output(void)
     ctrl_reset(&s);
     const int32_t up[2] = {30000, 0}, down[2] = {-30000, 0};
     CHECK_EQ(ctrl_step(&s, &t, up), 15000);
-    CHECK_EQ(s.x[0], INT32_MAX); /* 2^30 * 30000 saturates */
+    CHECK_EQ(s.x[0], INT32_MAX);              /* 2^30 * 30000 saturates */
     CHECK_EQ(ctrl_step(&s, &t, down), 15000); /* INT32_MAX^2 - 2^31 * 30000 > 0 */
     CHECK_EQ(s.x[0], INT32_MIN);
     CHECK_EQ(ctrl_step(&s, &t, down), -15000);
@@ -154,7 +154,8 @@ static void test_invalid_tables_are_rejected(void)
     static const int32_t free_row[4] = {0, 0, 0, 0};
     const ctrl_tables_t heavy1 = {1, 2, one_heavy, 0, free_row, shifts, 15000};
     CHECK(ctrl_tables_valid(&heavy1));
-    static const int32_t state_heavy_rows[3 * 6] = {0, 0, 0, 0, 0, 0, INT32_MAX, INT32_MAX, INT32_MAX};
+    static const int32_t state_heavy_rows[3 * 6] = {0, 0,         0,         0,        0,
+                                                    0, INT32_MAX, INT32_MAX, INT32_MAX};
     const ctrl_tables_t heavy_state = {3, 2, zeros, 0, state_heavy_rows, shifts, 15000};
     CHECK(!ctrl_tables_valid(&heavy_state)); /* row 1: 3 * (2^31 - 1) * 2^31 >= 2^63 */
     const ctrl_tables_t inputs_only = {1, 2, heavy_out + 2, 0, heavy_row, shifts, 15000};

@@ -59,7 +59,7 @@ static void test_frame_crc_covers_id_and_bytes_1_to_7(void)
     const uint8_t crc = e2e_frame_crc(SENSOR_ID, data);
     data[0] ^= 0x55u; /* byte 0 is not covered */
     CHECK_EQ(e2e_frame_crc(SENSOR_ID, data), crc);
-    CHECK(e2e_frame_crc(0x200u, data) != crc); /* the data ID is */
+    CHECK(e2e_frame_crc(0x200u, data) != crc);                         /* the data ID is */
     CHECK(e2e_frame_crc(0x500u, data) != e2e_frame_crc(0x400u, data)); /* both ID bytes are */
     static const uint8_t zeros[8] = {0};
     CHECK_EQ(e2e_frame_crc(0x123u, zeros), 0xCC); /* the package's own example */
@@ -123,7 +123,7 @@ static void test_max_delta_counter_grows_per_call(void)
     CHECK_EQ(check_counter(&rx, 1), E2E_INITIAL);
     CHECK_EQ(check_counter(&rx, 3), E2E_OK_SOME_LOST);
     CHECK_EQ(check_counter(&rx, 6), E2E_WRONG_SEQUENCE);
-    CHECK_EQ(rx.last_valid_counter, 3); /* no SYNC phase: the reference stays */
+    CHECK_EQ(rx.last_valid_counter, 3);                /* no SYNC phase: the reference stays */
     CHECK_EQ(check_counter(&rx, 6), E2E_OK_SOME_LOST); /* one more call: 3 <= 3 */
     for (unsigned k = 0; k < 20u; ++k) {
         (void)e2e_check_no_data(&rx);
@@ -167,7 +167,7 @@ static void test_wrong_crc_leaves_receiver_untouched(void)
     }
     CHECK_EQ(rx.last_valid_counter, 2);
     f = sensor_frame(3, 100, -100);
-    CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, 7), E2E_WRONG_CRC); /* wrong DLC */
+    CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, 7), E2E_WRONG_CRC);  /* wrong DLC */
     CHECK_EQ(e2e_check(&rx, 0x101u, f.data, f.len), E2E_WRONG_CRC); /* other data ID */
     CHECK_EQ(e2e_check(&rx, SENSOR_ID, f.data, f.len), E2E_OK);
 }

@@ -8,16 +8,16 @@
 #include "mock_hal.h"
 #include "testing.h"
 
-#define PERIOD_US 1000u
+#define PERIOD_US  1000u
 #define TIMEOUT_US 200000u
-#define FMAX 15000
+#define FMAX       15000
 
 /* u = x + 2 defl, x' = rshr(x + 2 defl, 1): a first-order lag, so a state reset is visible. */
 static const int32_t integrator_out[3] = {1, 2, 0};
 static const int32_t integrator_rows[4] = {1, 2, 0, 0};
 static const uint8_t integrator_shift[1] = {1};
-static const ctrl_tables_t integrator = {1, 2, integrator_out, 0, integrator_rows, integrator_shift,
-                                         FMAX};
+static const ctrl_tables_t integrator = {
+    1, 2, integrator_out, 0, integrator_rows, integrator_shift, FMAX};
 
 static ecu_t ecu;
 static ecu_run_mode_t mode_under_test;
@@ -125,7 +125,7 @@ static void check_ramp_after(ecu_run_mode_t mode, const hal_can_frame_t *fault,
 static void test_failsafe_ramps_to_zero_within_20ms(void)
 {
     const hal_can_frame_t out_of_range = sensor_frame(6, 7000, 20001); /* BodyAcc > 40 m/s^2 */
-    const hal_can_frame_t jump = sensor_frame(13, 7000, 0);           /* counter jump of 7 */
+    const hal_can_frame_t jump = sensor_frame(13, 7000, 0);            /* counter jump of 7 */
     const ecu_run_mode_t modes[2] = {ECU_TRIGGERED, ECU_PERIODIC};
     for (unsigned m = 0; m < 2u; ++m) {
         check_ramp_after(modes[m], &out_of_range, SUP_FAULT_RANGE);
@@ -195,7 +195,7 @@ static void test_corrupted_frames_are_not_counted_as_lost(void)
     CHECK_EQ(ecu.sup.missed, 2);
     CHECK_EQ(ecu.sup.mode, SUP_ACTIVE);
     (void)step(6, 100, 0);
-    (void)step(9, 100, 0); /* 6 repeated, 7 and 8 lost: 3 periods without a sample */
+    (void)step(9, 100, 0);                /* 6 repeated, 7 and 8 lost: 3 periods without a sample */
     CHECK_EQ(ecu.sup.mode, SUP_RECOVERY); /* failed on the gap; frame 9 starts the way back */
     CHECK_EQ(ecu.sup.cause, SUP_FAULT_SENSOR_TIMEOUT);
 }
@@ -216,8 +216,8 @@ static void test_silence_watchdog(void)
     CHECK_EQ(status.mode, SUP_FAILSAFE);
     CHECK_EQ(status.flags & SUP_FAULT_SENSOR_TIMEOUT, SUP_FAULT_SENSOR_TIMEOUT);
     ecu_on_idle(&ecu);
-    CHECK_EQ(mock_tx_count(), 1u); /* reported once */
-    CHECK_EQ(step(9, 100, 0).force, 0); /* ramps from 200 by Fmax / 20 per period */
+    CHECK_EQ(mock_tx_count(), 1u);        /* reported once */
+    CHECK_EQ(step(9, 100, 0).force, 0);   /* ramps from 200 by Fmax / 20 per period */
     CHECK_EQ(ecu.sup.mode, SUP_RECOVERY); /* the receiver re-synchronised: INITIAL */
 }
 

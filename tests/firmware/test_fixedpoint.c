@@ -58,15 +58,15 @@ static void test_shift_zero_saturates_only(void)
 
 static void test_ties_go_up(void)
 {
-    CHECK_EQ(fixed_rshr_sat32(1, 1), 1);    /* 0.5 -> 1 */
-    CHECK_EQ(fixed_rshr_sat32(-1, 1), 0);   /* -0.5 -> 0 */
-    CHECK_EQ(fixed_rshr_sat32(3, 1), 2);    /* 1.5 -> 2 */
-    CHECK_EQ(fixed_rshr_sat32(-3, 1), -1);  /* -1.5 -> -1 */
-    CHECK_EQ(fixed_rshr_sat32(-5, 2), -1);  /* -1.25 -> -1 */
-    CHECK_EQ(fixed_rshr_sat32(-6, 2), -1);  /* -1.5 -> -1 */
-    CHECK_EQ(fixed_rshr_sat32(-7, 2), -2);  /* -1.75 -> -2 */
-    CHECK_EQ(fixed_rshr_sat32(6, 2), 2);    /* 1.5 -> 2 */
-    CHECK_EQ(fixed_rshr_sat32(5, 2), 1);    /* 1.25 -> 1 */
+    CHECK_EQ(fixed_rshr_sat32(1, 1), 1);                         /* 0.5 -> 1 */
+    CHECK_EQ(fixed_rshr_sat32(-1, 1), 0);                        /* -0.5 -> 0 */
+    CHECK_EQ(fixed_rshr_sat32(3, 1), 2);                         /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr_sat32(-3, 1), -1);                       /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-5, 2), -1);                       /* -1.25 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-6, 2), -1);                       /* -1.5 -> -1 */
+    CHECK_EQ(fixed_rshr_sat32(-7, 2), -2);                       /* -1.75 -> -2 */
+    CHECK_EQ(fixed_rshr_sat32(6, 2), 2);                         /* 1.5 -> 2 */
+    CHECK_EQ(fixed_rshr_sat32(5, 2), 1);                         /* 1.25 -> 1 */
     CHECK_EQ(fixed_rshr_sat32(-(INT64_C(1) << 40), 41), 0);      /* -0.5 -> 0 (wide path) */
     CHECK_EQ(fixed_rshr_sat32(-(INT64_C(1) << 40) - 1, 41), -1); /* just below -0.5 */
 }
@@ -108,8 +108,9 @@ static void test_matches_exact_reference(void)
             continue;
         }
         if (fixed_rshr_sat32(a, (uint8_t)s) != reference(a, s)) {
-            testing_fail(__FILE__, __LINE__, "rshr_sat32(%lld, %u): got %ld, want %ld", (long long)a,
-                         s, (long)fixed_rshr_sat32(a, (uint8_t)s), (long)reference(a, s));
+            testing_fail(__FILE__, __LINE__, "rshr_sat32(%lld, %u): got %ld, want %ld",
+                         (long long)a, s, (long)fixed_rshr_sat32(a, (uint8_t)s),
+                         (long)reference(a, s));
             return;
         }
     }

@@ -34,7 +34,8 @@ static const size_t chunks[] = {1u, 3u, GOLDEN_CSV_CHUNK};
 static void test_rows_in_every_chunking(void)
 {
     for (size_t c = 0; c < sizeof chunks / sizeof chunks[0]; ++c) {
-        memory_source_t m = {GOLDEN_CSV_HEADER "\r\n1000,0,31,3.050631\r\n"
+        memory_source_t m = {GOLDEN_CSV_HEADER
+                             "\r\n1000,0,31,3.050631\r\n"
                              "-32768,32767,-2147483648,-1.5e-3\n+7,-0,2147483647,.5",
                              0u, chunks[c], false};
         golden_csv_row_t row;

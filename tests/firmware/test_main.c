@@ -88,7 +88,8 @@ int main(int argc, char **argv)
             char *end = NULL;
             golden.float_bound_N = strtod(argv[++i], &end);
             if (end == argv[i] || *end != '\0' || !(golden.float_bound_N >= 0.0)) {
-                fprintf(stderr, "fw-tests: --float-bound-N: not a non-negative number: %s\n", argv[i]);
+                fprintf(stderr, "fw-tests: --float-bound-N: not a non-negative number: %s\n",
+                        argv[i]);
                 return 2;
             }
         } else if (strcmp(argv[i], "--golden-report") == 0 && i + 1 < argc) {

@@ -25,7 +25,7 @@ void testing_note(const char *format, ...) __attribute__((format(printf, 1, 2)))
         const long long actual_ = (long long)(actual);                                             \
         const long long expected_ = (long long)(expected);                                         \
         if (actual_ != expected_) {                                                                \
-            testing_fail(__FILE__, __LINE__, "%s == %s: got %lld, want %lld", #actual, #expected, \
+            testing_fail(__FILE__, __LINE__, "%s == %s: got %lld, want %lld", #actual, #expected,  \
                          actual_, expected_);                                                      \
         }                                                                                          \
     } while (0)

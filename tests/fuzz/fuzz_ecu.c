@@ -35,7 +35,7 @@
 #include "mock_hal.h"
 #include "suspension.h"
 
-#define PERIOD_US CTRL_SAMPLE_PERIOD_US
+#define PERIOD_US  CTRL_SAMPLE_PERIOD_US
 #define TIMEOUT_US 200000u
 
 static ecu_t ecu;
@@ -134,9 +134,9 @@ sup_action_t __wrap_sup_on_period(supervisor_t *s, sup_period_t period)
 /* ---- what the ECU sends --------------------------------------------------------------------- */
 
 static uint8_t next_force_counter;
-static bool sends_refused;   /* a refused ForceCmd still used up its counter */
-static int32_t ramp_force;   /* |force| after the previous ramp step */
-static uint32_t ramp_steps;  /* control steps since the ramp began */
+static bool sends_refused;  /* a refused ForceCmd still used up its counter */
+static int32_t ramp_force;  /* |force| after the previous ramp step */
+static uint32_t ramp_steps; /* control steps since the ramp began */
 static bool ramping;
 
 static bool crc_ok(const hal_can_frame_t *f)

@@ -26,8 +26,7 @@ void DebugMon_Handler(void) __attribute__((weak, alias("Default_Handler")));
 void PendSV_Handler(void) __attribute__((weak, alias("Default_Handler")));
 void SysTick_Handler(void) __attribute__((weak, alias("Default_Handler")));
 
-__attribute__((section(".vectors.core"), used))
-const uintptr_t core_vectors[16] = {
+__attribute__((section(".vectors.core"), used)) const uintptr_t core_vectors[16] = {
     (uintptr_t)&_estack,
     (uintptr_t)Reset_Handler,
     (uintptr_t)NMI_Handler,
@@ -35,10 +34,13 @@ const uintptr_t core_vectors[16] = {
     (uintptr_t)MemManage_Handler,
     (uintptr_t)BusFault_Handler,
     (uintptr_t)UsageFault_Handler,
-    0, 0, 0, 0,                     /* reserved */
+    0,
+    0,
+    0,
+    0, /* reserved */
     (uintptr_t)SVC_Handler,
     (uintptr_t)DebugMon_Handler,
-    0,                              /* reserved */
+    0, /* reserved */
     (uintptr_t)PendSV_Handler,
     (uintptr_t)SysTick_Handler,
 };

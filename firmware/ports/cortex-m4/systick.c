@@ -18,7 +18,7 @@ bool systick_start(uint32_t core_hz, uint32_t period_us)
     SYST_CSR = 0u;
     SYST_RVR = period_us * (core_hz / 1000000u) - 1u;
     SYST_CVR = 0u;
-    SCB_SHPR3 = (SCB_SHPR3 & 0x00FFFFFFu);   /* SysTick priority 0, the highest */
+    SCB_SHPR3 = (SCB_SHPR3 & 0x00FFFFFFu); /* SysTick priority 0, the highest */
     SYST_CSR = SYST_CSR_CLKSOURCE | SYST_CSR_TICKINT | SYST_CSR_ENABLE;
     return true;
 }

@@ -24,11 +24,11 @@
 #include "socketcan.h"
 #include "suspension.h"
 
-#define EXIT_USAGE 2
-#define EXIT_INTERFACE 3
+#define EXIT_USAGE         2
+#define EXIT_INTERFACE     3
 #define DEFAULT_TIMEOUT_MS 2000u
-#define MAX_TIMEOUT_MS 3600000u
-#define IDLE_POLL_MS 5 /* watchdog resolution in triggered mode */
+#define MAX_TIMEOUT_MS     3600000u
+#define IDLE_POLL_MS       5 /* watchdog resolution in triggered mode */
 
 static volatile sig_atomic_t stop_requested;
 
@@ -46,25 +46,26 @@ typedef struct {
 
 static void usage(FILE *out)
 {
-    fprintf(out,
-            "usage: suspension-ecu --iface IFACE [--mode triggered|periodic] [--timeout-ms N]\n"
-            "\n"
-            "Active-suspension ECU on a SocketCAN interface: receives SensorFrame (0x%03X), sends\n"
-            "ForceCmd (0x%03X) and EcuStatus (0x%03X) every %u steps.\n"
-            "\n"
-            "  --iface IFACE      CAN interface, e.g. vcan0 (required)\n"
-            "  --mode MODE        triggered (default): one control step per received sensor frame,\n"
-            "                     answered at once (the bench's lock-step);\n"
-            "                     periodic: one step every %u us with the newest frame\n"
-            "  --timeout-ms N     triggered mode: bus silence (ms) that puts the ECU in fail-safe,\n"
-            "                     1..%u (default %u)\n"
-            "  --help             this text\n"
-            "\n"
-            "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at\n"
-            "start, or removed while running (down while running: fail-safe until it is up).\n",
-            SUSPENSION_SENSOR_FRAME_FRAME_ID, SUSPENSION_FORCE_CMD_FRAME_ID,
-            SUSPENSION_ECU_STATUS_FRAME_ID, ECU_STATUS_PERIOD, (unsigned)CTRL_SAMPLE_PERIOD_US,
-            MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS);
+    fprintf(
+        out,
+        "usage: suspension-ecu --iface IFACE [--mode triggered|periodic] [--timeout-ms N]\n"
+        "\n"
+        "Active-suspension ECU on a SocketCAN interface: receives SensorFrame (0x%03X), sends\n"
+        "ForceCmd (0x%03X) and EcuStatus (0x%03X) every %u steps.\n"
+        "\n"
+        "  --iface IFACE      CAN interface, e.g. vcan0 (required)\n"
+        "  --mode MODE        triggered (default): one control step per received sensor frame,\n"
+        "                     answered at once (the bench's lock-step);\n"
+        "                     periodic: one step every %u us with the newest frame\n"
+        "  --timeout-ms N     triggered mode: bus silence (ms) that puts the ECU in fail-safe,\n"
+        "                     1..%u (default %u)\n"
+        "  --help             this text\n"
+        "\n"
+        "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at\n"
+        "start, or removed while running (down while running: fail-safe until it is up).\n",
+        SUSPENSION_SENSOR_FRAME_FRAME_ID, SUSPENSION_FORCE_CMD_FRAME_ID,
+        SUSPENSION_ECU_STATUS_FRAME_ID, ECU_STATUS_PERIOD, (unsigned)CTRL_SAMPLE_PERIOD_US,
+        MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS);
 }
 
 /* The format attribute lets the compiler check every call's arguments against its format. */
@@ -244,19 +245,21 @@ int main(int argc, char **argv)
     static ecu_t ecu;
     const ecu_config_t config = {opt.mode, CTRL_SAMPLE_PERIOD_US, opt.timeout_ms * 1000u};
     if (!ecu_init(&ecu, &ctrl_tables, &config)) {
-        fputs("suspension-ecu: the generated controller tables are invalid (regenerate them)\n", stderr);
+        fputs("suspension-ecu: the generated controller tables are invalid (regenerate them)\n",
+              stderr);
         return 1;
     }
     if (!install_signal_handlers()) {
         perror("suspension-ecu: sigaction");
         return 1;
     }
-    fprintf(stderr, "suspension-ecu: %s, %s mode, T = %u us, Fmax = %ld raw, nx = %u, watchdog %u ms\n",
+    fprintf(stderr,
+            "suspension-ecu: %s, %s mode, T = %u us, Fmax = %ld raw, nx = %u, watchdog %u ms\n",
             opt.iface, opt.mode == ECU_TRIGGERED ? "triggered" : "periodic",
             (unsigned)CTRL_SAMPLE_PERIOD_US, (long)ctrl_tables.force_limit_raw, ctrl_tables.nx,
             (unsigned)opt.timeout_ms);
-    const int status = (opt.mode == ECU_TRIGGERED) ? run_triggered(&ecu, can_fd)
-                                                    : run_periodic(&ecu, can_fd);
+    const int status =
+        (opt.mode == ECU_TRIGGERED) ? run_triggered(&ecu, can_fd) : run_periodic(&ecu, can_fd);
     if (status == EXIT_INTERFACE) {
         fprintf(stderr, "suspension-ecu: interface %s failed (removed or unusable)\n", opt.iface);
     }

@@ -45,8 +45,9 @@ int socketcan_open(const char *iface, unsigned rx_id, char *err, size_t err_len)
 {
     const unsigned index = if_nametoindex(iface);
     if (index == 0u) {
-        snprintf(err, err_len, "interface %s does not exist (create it: ip link add dev %s type vcan)",
-                 iface, iface);
+        snprintf(err, err_len,
+                 "interface %s does not exist (create it: ip link add dev %s type vcan)", iface,
+                 iface);
         return -1;
     }
     short flags = 0;
@@ -56,17 +57,21 @@ int socketcan_open(const char *iface, unsigned rx_id, char *err, size_t err_len)
         return -1;
     }
     if (hw_type != ARPHRD_CAN) {
-        snprintf(err, err_len, "interface %s is not a CAN interface (link type %u)", iface, hw_type);
+        snprintf(err, err_len, "interface %s is not a CAN interface (link type %u)", iface,
+                 hw_type);
         return -1;
     }
     if ((flags & IFF_UP) == 0) {
-        snprintf(err, err_len, "interface %s is down (bring it up: ip link set up %s)", iface, iface);
+        snprintf(err, err_len, "interface %s is down (bring it up: ip link set up %s)", iface,
+                 iface);
         return -1;
     }
     const int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (fd < 0) {
-        snprintf(err, err_len, "interface %s: cannot open a CAN_RAW socket (is SocketCAN in this "
-                 "kernel?): %s", iface, strerror(errno));
+        snprintf(err, err_len,
+                 "interface %s: cannot open a CAN_RAW socket (is SocketCAN in this "
+                 "kernel?): %s",
+                 iface, strerror(errno));
         return -1;
     }
     /* Only standard-ID data frames with rx_id: extended and remote frames do not match the mask. */
@@ -79,7 +84,8 @@ int socketcan_open(const char *iface, unsigned rx_id, char *err, size_t err_len)
     if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, &filter, sizeof filter) != 0 ||
         bind(fd, (struct sockaddr *)&addr, sizeof addr) != 0 || fd_flags < 0 ||
         fcntl(fd, F_SETFL, fd_flags | O_NONBLOCK) != 0) {
-        snprintf(err, err_len, "interface %s: cannot set up the CAN socket: %s", iface, strerror(errno));
+        snprintf(err, err_len, "interface %s: cannot set up the CAN socket: %s", iface,
+                 strerror(errno));
         close(fd);
         return -1;
     }

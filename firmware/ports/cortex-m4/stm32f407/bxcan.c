@@ -13,14 +13,14 @@ typedef char bxcan_fmr_at_0x200[offsetof(bxcan_regs_t, FMR) == 0x200u ? 1 : -1];
 typedef char bxcan_fa1r_at_0x21c[offsetof(bxcan_regs_t, FA1R) == 0x21Cu ? 1 : -1];
 typedef char bxcan_bank_at_0x240[offsetof(bxcan_regs_t, bank) == 0x240u ? 1 : -1];
 
-#define MODE_CHANGE_POLLS 1000000u   /* > 11 bit times at 10 kbit/s from a 168 MHz core */
-#define STD_ID_MAX 0x7FFu
-#define CAN1_RX0_PRIORITY 0x40u      /* below SysTick (0x00): a burst never delays the tick */
-#define PD0_PD1_MASK 0x0Fu
+#define MODE_CHANGE_POLLS 1000000u /* > 11 bit times at 10 kbit/s from a 168 MHz core */
+#define STD_ID_MAX        0x7FFu
+#define CAN1_RX0_PRIORITY 0x40u /* below SysTick (0x00): a burst never delays the tick */
+#define PD0_PD1_MASK      0x0Fu
 
 static hal_can_frame_t rx_queue[BXCAN_RX_QUEUE_LEN];
-static volatile uint32_t rx_head;   /* written by the interrupt */
-static volatile uint32_t rx_tail;   /* written by the consumer */
+static volatile uint32_t rx_head; /* written by the interrupt */
+static volatile uint32_t rx_tail; /* written by the consumer */
 volatile bxcan_stats_t bxcan_rx_stats;
 
 static bool wait_msr(uint32_t mask, uint32_t value)

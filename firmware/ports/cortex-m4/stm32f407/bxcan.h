@@ -12,20 +12,20 @@
 #include "hal.h"
 #include "stm32f407.h"
 
-#define BXCAN_RX_QUEUE_LEN 16u   /* power of two */
+#define BXCAN_RX_QUEUE_LEN 16u /* power of two */
 
 /* Bit timing in time quanta (tq): one bit = 1 (sync) + ts1 + ts2 tq, tq = brp / f_pclk. */
 typedef struct {
-    uint16_t brp;               /* 1..1024 */
-    uint8_t ts1;                /* 1..16 */
-    uint8_t ts2;                /* 1..8 */
-    uint8_t sjw;                /* 1..4 */
-    uint16_t sample_permille;   /* (1 + ts1) / (1 + ts1 + ts2), in 1/1000 */
+    uint16_t brp;             /* 1..1024 */
+    uint8_t ts1;              /* 1..16 */
+    uint8_t ts2;              /* 1..8 */
+    uint8_t sjw;              /* 1..4 */
+    uint16_t sample_permille; /* (1 + ts1) / (1 + ts1 + ts2), in 1/1000 */
 } bxcan_timing_t;
 
 typedef struct {
-    uint32_t rx_queue_overflows;  /* frames dropped: software queue full */
-    uint32_t rx_fifo_overruns;    /* hardware FIFO 0 overran before the interrupt ran */
+    uint32_t rx_queue_overflows; /* frames dropped: software queue full */
+    uint32_t rx_fifo_overruns;   /* hardware FIFO 0 overran before the interrupt ran */
 } bxcan_stats_t;
 
 /* The exact timing for bitrate from pclk_hz, its sample point nearest 87.5 % (CiA 301), 8..25 tq

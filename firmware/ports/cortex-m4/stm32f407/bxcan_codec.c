@@ -11,7 +11,7 @@ bool bxcan_bit_timing(uint32_t pclk_hz, uint32_t bitrate, bxcan_timing_t *timing
     if (bitrate == 0u) {
         return false;
     }
-    for (uint32_t tq = 25u; tq >= 8u; --tq) {   /* quanta per bit */
+    for (uint32_t tq = 25u; tq >= 8u; --tq) { /* quanta per bit */
         if (pclk_hz % bitrate != 0u || (pclk_hz / bitrate) % tq != 0u) {
             continue;
         }
@@ -67,7 +67,7 @@ void bxcan_read_mailbox(const bxcan_mailbox_t *box, hal_can_frame_t *frame)
     const uint32_t low = box->DLR, high = box->DHR;
     const uint32_t dlc = box->DTR & 0xFu;
     frame->id = box->IR >> CAN_IR_STID_SHIFT;
-    frame->len = (uint8_t)(dlc > 8u ? 8u : dlc);   /* DLC 9..15 still means 8 data bytes */
+    frame->len = (uint8_t)(dlc > 8u ? 8u : dlc); /* DLC 9..15 still means 8 data bytes */
     for (unsigned i = 0; i < 4u; ++i) {
         frame->data[i] = (uint8_t)(low >> (8u * i));
         frame->data[i + 4u] = (uint8_t)(high >> (8u * i));

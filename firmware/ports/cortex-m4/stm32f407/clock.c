@@ -5,10 +5,10 @@
 
 #include "stm32f407.h"
 
-#define PLL_M 8u
-#define PLL_N 336u
-#define PLL_P_DIV2 0u   /* PLLP field 00: divide by 2 */
-#define PLL_Q 7u
+#define PLL_M       8u
+#define PLL_N       336u
+#define PLL_P_DIV2  0u /* PLLP field 00: divide by 2 */
+#define PLL_Q       7u
 #define READY_POLLS 100000u
 
 typedef char clock_core_is_pll[CLOCK_HSE_HZ / PLL_M * PLL_N / 2u == CLOCK_CORE_HZ ? 1 : -1];

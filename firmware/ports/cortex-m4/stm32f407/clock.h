@@ -5,10 +5,10 @@
 
 #include <stdbool.h>
 
-#define CLOCK_HSE_HZ  8000000u
-#define CLOCK_CORE_HZ 168000000u
-#define CLOCK_APB1_HZ 42000000u
-#define CLOCK_APB1_TIMER_HZ (2u * CLOCK_APB1_HZ)   /* APB1 prescaler 4 != 1: timers run at 2x */
+#define CLOCK_HSE_HZ        8000000u
+#define CLOCK_CORE_HZ       168000000u
+#define CLOCK_APB1_HZ       42000000u
+#define CLOCK_APB1_TIMER_HZ (2u * CLOCK_APB1_HZ) /* APB1 prescaler 4 != 1: timers run at 2x */
 
 /* Starts HSE and the PLL, sets 5 flash wait states and switches SYSCLK. false when HSE or the PLL
  * do not become ready (the part then stays on the 16 MHz HSI). */

@@ -1,6 +1,6 @@
 /* firmware/core/hal.h on the STM32F407: time from TIM2, CAN through bxCAN1. */
-#include "bxcan.h"
 #include "hal.h"
+#include "bxcan.h"
 #include "tim2_clock.h"
 
 uint32_t hal_time_us(void)

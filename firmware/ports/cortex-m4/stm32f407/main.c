@@ -28,10 +28,10 @@
 #error "ECU_CAN_BITRATE (make M4_CAN_BITRATE): must divide the 42 MHz APB1 clock"
 #endif
 #define CLOCKS_PER_BIT (CLOCK_APB1_HZ / ECU_CAN_BITRATE)
-#define QUANTA_FIT(n) (CLOCKS_PER_BIT % (n) == 0 && CLOCKS_PER_BIT / (n) <= 1024)
-#if !(QUANTA_FIT(8) || QUANTA_FIT(9) || QUANTA_FIT(10) || QUANTA_FIT(11) || QUANTA_FIT(12) || \
-      QUANTA_FIT(13) || QUANTA_FIT(14) || QUANTA_FIT(15) || QUANTA_FIT(16) || QUANTA_FIT(17) || \
-      QUANTA_FIT(18) || QUANTA_FIT(19) || QUANTA_FIT(20) || QUANTA_FIT(21) || QUANTA_FIT(22) || \
+#define QUANTA_FIT(n)  (CLOCKS_PER_BIT % (n) == 0 && CLOCKS_PER_BIT / (n) <= 1024)
+#if !(QUANTA_FIT(8) || QUANTA_FIT(9) || QUANTA_FIT(10) || QUANTA_FIT(11) || QUANTA_FIT(12) ||      \
+      QUANTA_FIT(13) || QUANTA_FIT(14) || QUANTA_FIT(15) || QUANTA_FIT(16) || QUANTA_FIT(17) ||    \
+      QUANTA_FIT(18) || QUANTA_FIT(19) || QUANTA_FIT(20) || QUANTA_FIT(21) || QUANTA_FIT(22) ||    \
       QUANTA_FIT(23) || QUANTA_FIT(24) || QUANTA_FIT(25))
 #error "ECU_CAN_BITRATE (make M4_CAN_BITRATE): no bit timing of 8..25 quanta fits 42 MHz APB1"
 #endif
@@ -100,9 +100,8 @@ static void run(void)
 
 int main(void)
 {
-    static const ecu_config_t config = {
-        ECU_RUN_PERIODIC ? ECU_PERIODIC : ECU_TRIGGERED, CTRL_SAMPLE_PERIOD_US,
-        ECU_SILENCE_TIMEOUT_US};
+    static const ecu_config_t config = {ECU_RUN_PERIODIC ? ECU_PERIODIC : ECU_TRIGGERED,
+                                        CTRL_SAMPLE_PERIOD_US, ECU_SILENCE_TIMEOUT_US};
 
     /* Without its clock, timing or bus the ECU must not command force: it stays silent, and the
      * actuator's own loss-of-command timeout takes it to passive. */

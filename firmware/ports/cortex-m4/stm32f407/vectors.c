@@ -8,16 +8,18 @@
 
 void Default_Handler(void);
 
-#define D1 (uintptr_t)Default_Handler,
-#define D4 D1 D1 D1 D1
+#define D1  (uintptr_t) Default_Handler,
+#define D4  D1 D1 D1 D1
 #define D16 D4 D4 D4 D4
 
-__attribute__((section(".vectors.irq"), used))
-const uintptr_t stm32f407_irq_vectors[] = {
-    D16 D4                              /* IRQ 0..19 */
-    (uintptr_t)CAN1_RX0_IRQHandler,     /* IRQ 20 */
-    D16 D16 D16 D4 D4 D4 D1             /* IRQ 21..81 */
+__attribute__((section(".vectors.irq"), used)) const uintptr_t stm32f407_irq_vectors[] = {
+    D16 D4                           /* IRQ 0..19 */
+    (uintptr_t) CAN1_RX0_IRQHandler, /* IRQ 20 */
+    D16 D16 D16 D4 D4 D4 D1          /* IRQ 21..81 */
 };
 
 typedef char irq_table_complete[sizeof stm32f407_irq_vectors / sizeof stm32f407_irq_vectors[0] ==
-                                        STM32F407_IRQ_COUNT && CAN1_RX0_IRQN == 20u ? 1 : -1];
+                                            STM32F407_IRQ_COUNT &&
+                                        CAN1_RX0_IRQN == 20u
+                                    ? 1
+                                    : -1];
