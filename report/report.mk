@@ -1,4 +1,4 @@
-# make fragment included by the top-level Makefile (owner: the report, docs/results.md)
+# make fragment included by the top-level Makefile (the report, docs/results.md)
 # `make report` computes docs/results.md, docs/results/*.png and README.md's results table;
 # `make report-check` only compares the banner hash of their inputs (report/provenance.py), so it
 # is cheap enough for `make test` and needs no build/.
