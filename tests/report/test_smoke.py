@@ -58,7 +58,9 @@ def test_writes_every_section_and_figure(quick):
         assert f"](results/{fig.name})" in text
     assert str(out) not in text          # nothing machine-specific in the document
     assert "| frame loss | True | 0.5000 |" in text
-    assert "`build/codegen/robustness.json` is made by" in text
+    # codegen always writes robustness.json now; the bench's box run is absent here
+    assert "From `build/codegen/robustness.json`" in text
+    assert "`build/hil/robust/summary.json` is made by" in text
 
 
 def test_readme_block_matches_the_document(quick):
