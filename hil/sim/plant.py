@@ -177,6 +177,10 @@ class BodyLoad:
             f += self.force_N * (rise - fall)
         return f
 
+    def at(self, t: float, g: float) -> tuple[float, float]:
+        """(Δm(t), fb(t)): what the plant steps with at ``t``."""
+        return self.added_mass(t), self.body_force(t, g)
+
     def windows(self, duration: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """(before, loaded) time windows for the ride-height change: the ``settle_s`` before the
         load comes on, and the last ``settle_s`` of the run (payload) or of the hold (force)."""
@@ -208,6 +212,11 @@ class BodyLoad:
 
 
 IDEAL = Actuator()
+
+
+def _load_at(load: BodyLoad | None, g: float, t: float) -> tuple[float, float]:
+    """(Δm, fb) at ``t``; nothing without a load."""
+    return (0.0, 0.0) if load is None else load.at(t, g)
 
 
 class _Actuation:
@@ -299,11 +308,6 @@ class QuarterCar:
         """The quarter-car state (first four states)."""
         return self.z[:4]
 
-    def _load_at(self, t: float) -> tuple[float, float]:
-        if self.load is None:
-            return 0.0, 0.0
-        return self.load.added_mass(t), self.load.body_force(t, self.vehicle.g)
-
     def body_acc(self, force: float) -> float:
         """z̈s with actuator force ``force`` acting: ``(−ks x1 − cs (x2 − x4) + fa + fb)/ms``."""
         dm, fb = self._load_now
@@ -318,7 +322,7 @@ class QuarterCar:
 
     def outputs(self, u: float) -> tuple[float, ...]:
         """:data:`OUTPUTS` at t_k with command ``u`` accepted (the state is not changed)."""
-        self._load_now = self._load_at(self.step_index * self.period)
+        self._load_now = _load_at(self.load, self.vehicle.g, self.step_index * self.period)
         f = float(self.z[4]) if self.lag else self.act.peek(u)
         x3 = float(self.z[2])
         kt = self.vehicle.kt
@@ -347,7 +351,7 @@ class QuarterCar:
         else:
             t0 = self.step_index * self.period
             for j, slope in enumerate(slopes):
-                dm, fb = self._load_now = self._load_at(t0 + j * self.h)
+                dm, fb = self._load_now = _load_at(self.load, self.vehicle.g, t0 + j * self.h)
                 phi, gamma, _ = self._matrices(self.vehicle.ms + dm)
                 z = phi @ z + gamma @ np.array([a, slope, fb])
         self.z = z
@@ -430,11 +434,6 @@ class NonlinearQuarterCar:
         tyre = self.static_tire - self.vehicle.kt * x3
         return susp, (tyre if tyre > 0.0 else 0.0), stop
 
-    def _load_at(self, t: float) -> tuple[float, float]:
-        if self.load is None:
-            return 0.0, 0.0
-        return self.load.added_mass(t), self.load.body_force(t, self.vehicle.g)
-
     def body_acc(self, force: float) -> float:
         """z̈s with actuator force ``force`` acting (bump stop included)."""
         dm, fb = self._load_now
@@ -445,7 +444,7 @@ class NonlinearQuarterCar:
         return self.body_acc(self.f)
 
     def outputs(self, u: float) -> tuple[float, ...]:
-        self._load_now = self._load_at(self.step_index * self.period)
+        self._load_now = _load_at(self.load, self.vehicle.g, self.step_index * self.period)
         f = self.act.peek(u) if self._jumps else self.f
         x1, _, x3, _ = self.s
         _, tyre, stop = self._forces(*self.s)
@@ -470,7 +469,7 @@ class NonlinearQuarterCar:
 
         for j in range(self.substeps):
             zr_dot = (float(road[j + 1]) - float(road[j])) / h
-            dm, fb = self._load_now = self._load_at(t0 + j * h)
+            dm, fb = self._load_now = _load_at(self.load, self.vehicle.g, t0 + j * h)
             ms = ms0 + dm
             tj = j * h
             fs = (self.force_at(f0, a, tj), self.force_at(f0, a, tj + h / 2),
