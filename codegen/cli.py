@@ -76,6 +76,16 @@ def main(argv: list[str] | None = None) -> int:
             if say:
                 print(f"{path}: {len(comp.inputs)} steps, max |fixed - float| "
                       f"{comp.max_error_N:.4f} N (bound {result.promise_N:.4f} N)")
+        stale_schedule = args.golden / f"{golden.SCHEDULE_PREFIX}payload_step.csv"
+        if result.schedule is None and stale_schedule.exists():
+            stale_schedule.unlink()  # left by a vehicle file with a schedule: runners read it
+        if result.schedule is not None:
+            comp = result.schedule.comparison
+            path = golden.write_csv(args.golden / f"{comp.name}.csv", comp)
+            if say:
+                print(f"{path}: {len(comp.inputs)} steps, tables {sorted(set(comp.active))}, "
+                      f"max |fixed - float| {comp.max_error_N:.4f} N (bound "
+                      f"{result.schedule.promise_N:.4f} N)")
     if args.reports_only:
         return 0
     if args.check:

@@ -5,13 +5,16 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from codegen.analysis import discretize as dz
+from codegen.analysis.robustness import Box, BoxCheck
 from codegen.implement import realization
 from codegen.implement.quantize import (
     QuantizationError,
@@ -19,10 +22,12 @@ from codegen.implement.quantize import (
     best_realization,
     tables_to_controller,
 )
+from codegen.implement.scheduling import FILTER_FRAC_BITS, GAIN_SHIFT, ScheduleTables
 from codegen.inputs import protocol
 from codegen.inputs.vehicle import DEFAULT_VEHICLE, Vehicle, VehicleFileError, load_vehicle
 from codegen.synthesis import design as synthesis
 from codegen.synthesis.design import DesignResult
+from codegen.synthesis.schedule import band_label, band_vehicle, design_band, full_box_check
 from codegen.verify import golden
 
 CONTROLLERS = ("c1", "c2", "lqg")
@@ -66,11 +71,45 @@ class Result:
     candidates: dict[str, Quantized]
     quantized_loop: LoopCheck
     comparisons: dict[str, golden.Comparison]
+    schedule: ScheduleResult | None = None
 
     @property
     def promise_N(self) -> float:
         """Promised max |force_fixed − force_float| (N) for the same inputs and applied force."""
         return self.quantized.proof.error_bound_raw * self.protocol.force_scale
+
+
+@dataclass(frozen=True)
+class Band:
+    """One payload band's table: its design (on the band's box), the firmware controller, the
+    quantised tables and their loop on the band's nominal car, the closed-loop static stiffness
+    ks − k0 (sag per payload: informative, the estimate does not depend on it), and the table on
+    every car of the full box."""
+
+    index: int
+    label: str
+    vehicle: Vehicle                  # the band's nominal and box (band_vehicle)
+    design: DesignResult
+    discrete: dz.DiscreteController
+    quantized: Quantized
+    quantized_loop: LoopCheck
+    static_stiffness_N_per_m: float
+    full_box: BoxCheck
+
+
+@dataclass(frozen=True)
+class ScheduleResult:
+    """Every band's table, the generated schedule constants and its golden comparison."""
+
+    bands: tuple[Band, ...]
+    tables: ScheduleTables
+    comparison: golden.ScheduleComparison
+
+    @property
+    def promise_N(self) -> float:
+        """Max |fixed − float| (N) over the tables: a crossfade is a convex mix of two of them."""
+        return max(b.quantized.proof.error_bound_raw for b in self.bands) * \
+            self.bands[0].quantized.tables.force_scale
 
 
 def check_loop(dp: dz.DiscretePlant, dc: dz.DiscreteController, plant, ctrl) -> LoopCheck:
@@ -108,7 +147,27 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
     except (VehicleFileError, protocol.ProtocolError) as exc:
         raise InputError(str(exc)) from exc
     say(f"design: {vehicle.path.name}")
-    design = (design_all or synthesis.design_all)(vehicle, say)
+    sched = vehicle.schedule
+    if sched is not None and len(sched.bands) > proto.table_slots:
+        raise InputError(f"{vehicle.path.name}: [schedule] sprung_mass_kg: {len(sched.bands)} "
+                         f"bands, but {protocol.STATUS_FRAME}.{protocol.TABLE_SIGNAL} names only "
+                         f"{proto.table_slots} tables")
+    # The band designs run in worker processes beside the main design (both cores); a design
+    # given by the caller (tests) serves the bands too, in this process.
+    pool = ProcessPoolExecutor(max_workers=2) if sched is not None and design_all is None \
+        else None
+    jobs = ([pool.submit(band_job, vehicle, proto, i) for i in range(len(sched.bands))]
+            if pool is not None else [])
+    try:
+        design = (design_all or synthesis.design_all)(vehicle, say)
+        if pool is not None:
+            bands = tuple(job.result() for job in jobs)
+        else:
+            bands = tuple(band_job(vehicle, proto, i, lambda v, _i: design_all(v, say))
+                          for i in range(len(sched.bands))) if sched is not None else ()
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     plant = design.plant
     dp = design.sampled_plant
     discrete, loops = {}, {}
@@ -120,20 +179,8 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
             f"{loops[name].hinf:.4f} (continuous {loops[name].hinf_continuous:.4f})")
 
     chosen = discrete[firmware_controller]
-    input_range = np.array([proto.input_limit_raw * s for s in proto.input_scale])
-    cands = realization.candidates(chosen, input_range, vehicle.f_max)
-    try:
-        best, done = best_realization(cands, proto.input_scale, proto.force_scale,
-                                      proto.force_limit_raw, proto.input_limit_raw)
-    except QuantizationError as exc:
-        raise QuantizationError(f"{firmware_controller}: {exc}") from exc
-    qloop = check_loop(dp, tables_to_controller(best.tables, vehicle.dt, firmware_controller),
-                       plant, None)
-    rel = abs(qloop.hinf - loops[firmware_controller].hinf) / loops[firmware_controller].hinf
-    if rel > HINF_QUANTIZED_REL_TOL:
-        raise QuantizationError(f"{firmware_controller}: quantised loop H∞ {qloop.hinf:.6g} is "
-                                f"{100 * rel:.3f} % from the float "
-                                f"{loops[firmware_controller].hinf:.6g}")
+    best, done, qloop = quantize_controller(chosen, dp, proto, vehicle, loops[firmware_controller],
+                                            firmware_controller)
     say(f"quantised {firmware_controller} ({best.realization}): max|λ| "
         f"{qloop.spectral_radius:.6f}, promise |fixed − float| ≤ "
         f"{best.proof.error_bound_raw * proto.force_scale:.4f} N")
@@ -144,5 +191,85 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
         if comp.max_error_N > promise:
             raise QuantizationError(f"{comp.name}: measured |fixed − float| {comp.max_error_N:.4g}"
                                     f" N exceeds the proven bound {promise:.4g} N")
+    schedule = None
+    if bands:
+        for band in bands:
+            say(f"{band.label}: c1 quantised ({band.quantized.realization}), max|λ| "
+                f"{band.quantized_loop.spectral_radius:.6f}, closed-loop static stiffness "
+                f"{band.static_stiffness_N_per_m:.6g} N/m")
+        tables = schedule_tables(vehicle, proto, bands)
+        comp = golden.compare_schedule(tables, [b.quantized.float_raw for b in bands],
+                                       golden.payload_step(vehicle, proto, tables,
+                                                           [b.static_stiffness_N_per_m
+                                                            for b in bands]))
+        limit = max(b.quantized.proof.error_bound_raw for b in bands) * proto.force_scale
+        if comp.max_error_N > limit:
+            raise QuantizationError(f"{comp.name}: measured |fixed − float| {comp.max_error_N:.4g}"
+                                    f" N exceeds the proven bound {limit:.4g} N")
+        if len(set(comp.active.tolist())) < 2:
+            raise QuantizationError(f"{comp.name}: the payload step does not switch tables")
+        schedule = ScheduleResult(bands, tables, comp)
     return Result(vehicle, proto, design, firmware_controller, discrete, dp, loops, best, done,
-                  qloop, comps)
+                  qloop, comps, schedule)
+
+
+def quantize_controller(chosen: dz.DiscreteController, dp: dz.DiscretePlant,
+                        proto: protocol.Protocol, vehicle: Vehicle, loop: LoopCheck, name: str
+                        ) -> tuple[Quantized, dict[str, Quantized], LoopCheck]:
+    """The best realisation's tables with their proof, every candidate, and the quantised loop on
+    ``dp``; refuses a quantised loop whose H∞ norm moved more than HINF_QUANTIZED_REL_TOL."""
+    input_range = np.array([proto.input_limit_raw * s for s in proto.input_scale])
+    cands = realization.candidates(chosen, input_range, vehicle.f_max)
+    try:
+        best, done = best_realization(cands, proto.input_scale, proto.force_scale,
+                                      proto.force_limit_raw, proto.input_limit_raw)
+    except QuantizationError as exc:
+        raise QuantizationError(f"{name}: {exc}") from exc
+    qloop = check_loop(dp, tables_to_controller(best.tables, vehicle.dt, name), None, None)
+    rel = abs(qloop.hinf - loop.hinf) / loop.hinf
+    if rel > HINF_QUANTIZED_REL_TOL:
+        raise QuantizationError(f"{name}: quantised loop H∞ {qloop.hinf:.6g} is "
+                                f"{100 * rel:.3f} % from the float {loop.hinf:.6g}")
+    return best, done, qloop
+
+
+def band_job(vehicle: Vehicle, proto: protocol.Protocol, index: int,
+             design_band_with: Callable[[Vehicle, int], DesignResult] | None = None) -> Band:
+    """Design, discretise, quantise and prove band ``index``'s C1 (run in a worker process), and
+    check it on every car of the full box (report: the figures where the ECU would run it).
+    ``design_band_with(band vehicle, index)`` replaces the band's design (tests)."""
+    label = band_label(vehicle, index)
+    bv = band_vehicle(vehicle, index)
+    design = (design_band(vehicle, index) if design_band_with is None
+              else design_band_with(bv, index))
+    ctrl = design.controllers["c1"]
+    dc = dz.controller_to_firmware(ctrl, design.plant.Dyu, vehicle.dt)
+    loop = check_loop(design.sampled_plant, dc, design.plant, ctrl)
+    best, _, qloop = quantize_controller(dc, design.sampled_plant, proto, bv, loop,
+                                         f"{label}: c1")
+    k0 = Box.deflection_dc_gain(tables_to_controller(best.tables, vehicle.dt, "c1"))
+    stiffness = vehicle.ks - k0
+    return Band(index, label, bv, design, dc, best, qloop, stiffness, full_box_check(vehicle, ctrl))
+
+
+def schedule_tables(vehicle: Vehicle, proto: protocol.Protocol, bands: tuple[Band, ...]
+                    ) -> ScheduleTables:
+    """The estimator's constants (codegen.implement.scheduling): the payload gains of the static
+    force balance ``Δm g = −ks d + u`` (nominal spring rate), the thresholds at the band edges ±
+    the hysteresis (kg over the nominal car), the filter shift from its time constant, the
+    timing in periods."""
+    sched = vehicle.schedule
+    h, m_ref, n, edges = sched.hysteresis_kg, vehicle.ms, len(bands), sched.edges_kg
+    one = 1 << FILTER_FRAC_BITS
+    gain = one << GAIN_SHIFT
+    up = tuple(round((edges[i + 1] + h - m_ref) * one) if i + 1 < n else (1 << 31) - 1
+               for i in range(n))
+    down = tuple(round((edges[i] - h - m_ref) * one) if i > 0 else -(1 << 31) for i in range(n))
+    steps = sched.filter_time_constant_s / vehicle.dt
+    initial = next(i for i, (lo, hi) in enumerate(sched.bands) if lo <= m_ref <= hi)
+    return ScheduleTables(tuple(b.quantized.tables for b in bands), up, down,
+                          round(-vehicle.ks * proto.input_scale[0] / vehicle.g * gain),
+                          round(proto.force_scale / vehicle.g * gain), initial,
+                          max(1, round(math.log2(steps))), round(sched.dwell_s / vehicle.dt),
+                          round(sched.warmup_s / vehicle.dt),
+                          max(1, round(sched.crossfade_s / vehicle.dt)))

@@ -20,17 +20,18 @@ FW_SUMMARY_JSON = $(BUILD)/codegen/summary.json
 FW_FLOAT_BOUND_N ?= $$($(PY) -m tests.firmware.float_bound $(FW_SUMMARY_JSON))
 FW_GOLDEN_CSVS = $(BUILD)/codegen/golden/*.csv
 
-FW_CORE_SRC  := $(addprefix firmware/core/,controller.c e2e.c supervisor.c ecu.c)
+FW_CORE_SRC  := $(addprefix firmware/core/,controller.c schedule.c e2e.c supervisor.c ecu.c)
 FW_CORE_HDR  := $(wildcard firmware/core/*.h)
-FW_GEN_SRC    = $(FW_GEN_DIR)/controller_tables.c
+FW_GEN_SRC    = $(FW_GEN_DIR)/controller_tables.c $(FW_GEN_DIR)/controller_schedule.c
 FW_CODEC_SRC  = $(FW_GEN_DIR)/suspension.c
-FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/suspension.h \
+FW_GEN_HDR    = $(FW_GEN_DIR)/controller_tables.h $(FW_GEN_DIR)/controller_schedule.h \
+                $(FW_GEN_DIR)/suspension.h \
                 $(FW_GEN_DIR)/protocol_constants.h
 FW_INC        = -Ifirmware/core -I$(FW_GEN_DIR)
 FW_LINUX_SRC := $(wildcard firmware/ports/linux/*.c)
 FW_LINUX_HDR := $(wildcard firmware/ports/linux/*.h)
 FW_TEST_SRC  := $(addprefix tests/firmware/,test_main.c golden.c golden_csv.c mock_hal.c frames.c \
-                  test_fixedpoint.c test_controller.c test_e2e.c test_codec.c test_supervisor.c \
+                  test_fixedpoint.c test_controller.c test_schedule.c test_e2e.c test_codec.c test_supervisor.c \
                   test_ecu.c test_golden_csv.c)
 FW_TEST_HDR  := $(wildcard tests/firmware/*.h)
 FW_OUT       := $(BUILD)/firmware

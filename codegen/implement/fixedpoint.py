@@ -173,19 +173,31 @@ class FixedController:
             raise OverflowError(f"{what}: rounding sum {acc + half} exceeds the proven bound "
                                 f"{bound}")
 
-    def step(self, defl_raw: int, acc_raw: int) -> int:
-        """One control period: raw sensor counts in, raw force count out."""
-        t = self.tables
+    @staticmethod
+    def _inputs(defl_raw: int, acc_raw: int) -> tuple[int, int]:
         y = (int(defl_raw), int(acc_raw))
         for name, value in zip(("defl_raw", "acc_raw"), y, strict=True):
             if not INT16_MIN <= value <= INT16_MAX:
                 raise ValueError(f"{name}: must be an int16 count, got {value}")
-        v = (*self.x, *y)
+        return y
+
+    def output(self, defl_raw: int, acc_raw: int) -> int:
+        """The clamped raw force of this period from x_k (the state is not advanced)."""
+        t = self.tables
+        v = (*self.x, *self._inputs(defl_raw, acc_raw))
         acc = self._dot(t.out_coef, v, self._out_acc_bound, "out_acc")
         self._check_rounding(acc, t.out_shift, self._out_acc_bound, "out_acc")
-        u_unsat = sat32(rshr(acc, t.out_shift))
-        u = min(max(u_unsat, -t.force_limit_raw), t.force_limit_raw)
-        w = (*v, u)
+        self.u_unsat = sat32(rshr(acc, t.out_shift))
+        return min(max(self.u_unsat, -t.force_limit_raw), t.force_limit_raw)
+
+    def update(self, defl_raw: int, acc_raw: int, u: int) -> None:
+        """x_k → x_{k+1} with the applied force ``u`` (|u| ≤ force_limit_raw, which the proof
+        assumes: a crossfade of two clamped forces is one)."""
+        t = self.tables
+        if not abs(u) <= t.force_limit_raw:
+            raise ValueError(f"u: must be within +-force_limit_raw = {t.force_limit_raw}, "
+                             f"got {u}")
+        w = (*self.x, *self._inputs(defl_raw, acc_raw), int(u))
         new_x = []
         for i, (row, shift) in enumerate(zip(t.state_coef, t.state_shift, strict=True)):
             acc_i = self._dot(row, w, self._state_acc_bound[i], f"state_acc[{i}]")
@@ -196,7 +208,12 @@ class FixedController:
                                     f"{self._state_bound[i]}")
             new_x.append(sat32(xi))
         self.x = new_x
-        self.u_unsat = u_unsat
+
+    def step(self, defl_raw: int, acc_raw: int) -> int:
+        """One control period: raw sensor counts in, raw force count out (:meth:`output`, then
+        :meth:`update` with that force)."""
+        u = self.output(defl_raw, acc_raw)
+        self.update(defl_raw, acc_raw, u)
         return u
 
     def run(self, inputs: Iterable[tuple[int, int]]) -> list[int]:

@@ -33,13 +33,14 @@ from codegen.inputs.vehicle import Vehicle
 DEFAULT_DBC = Path(__file__).resolve().parents[2] / "firmware" / "protocol" / "suspension.dbc"
 SENSOR_FRAME, FORCE_FRAME, STATUS_FRAME = "SensorFrame", "ForceCmd", "EcuStatus"
 FORCE_SIGNAL, MODE_SIGNAL, FAULT_SIGNAL = "Force", "EcuMode", "FaultFlags"
+TABLE_SIGNAL = "ActiveTable"
 FRAME_BYTES = 8
 # Frame -> the signals the firmware and the bench rely on.
 FRAME_SIGNALS = {
     SENSOR_FRAME: ("SensorCRC", "SensorCounter", "SuspDefl", "BodyAcc"),
     FORCE_FRAME: ("ForceCRC", "ForceCounter", "SensorCounterEcho", FORCE_SIGNAL),
     STATUS_FRAME: ("StatusCRC", "StatusCounter", MODE_SIGNAL, FAULT_SIGNAL, "RejectedFrames",
-                   "MissedFrames", "Overruns"),
+                   "MissedFrames", "Overruns", TABLE_SIGNAL),
 }
 FAULT_ATTRIBUTE = "FaultBits"   # signal attribute of FaultFlags: bit names in bit order
 _C_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")   # mode and fault names become C macro suffixes
@@ -76,6 +77,7 @@ class Protocol:
     status_period_steps: int           # control steps between EcuStatus frames
     modes: dict[int, str]              # EcuMode value -> name
     fault_bits: dict[int, str]         # FaultFlags bit number -> name
+    table_slots: int = 1               # controller tables EcuStatus.ActiveTable can name
 
 
 @functools.lru_cache(maxsize=8)
@@ -251,4 +253,5 @@ def load_protocol(vehicle: Vehicle, path: str | Path = DEFAULT_DBC) -> Protocol:
                             f"a positive whole multiple of {SENSOR_FRAME}'s {cycle} ms")
     return Protocol(path, hashlib.sha256(data).hexdigest(), db, (scales[0], scales[1]),
                     limit_raw, float(f.scale), int(round(force_limit)), frames,
-                    int(status // cycle), ecu_modes(db, path), fault_bits(db, path))
+                    int(status // cycle), ecu_modes(db, path), fault_bits(db, path),
+                    1 << _status_signal(db, TABLE_SIGNAL).length)

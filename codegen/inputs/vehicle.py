@@ -86,6 +86,16 @@ ACTUATOR_FIELDS: tuple[Field, ...] = (
     Field("actuator", "delay_samples", 0.0, 100.0, low_inclusive=True, default=0.0),
     Field("actuator", "force_rate_limit_N_per_s", 0.0, 1e9, default=math.inf),
 )
+# [schedule]: load-scheduled controller tables (docs/design.md, "Load scheduling"). Absent: one
+# table for the whole box. Times are in seconds of the firmware's clock.
+SCHEDULE_FIELDS: tuple[Field, ...] = (
+    Field("schedule", "hysteresis_kg", 0.0, 1e4, default=10.0),
+    Field("schedule", "filter_time_constant_s", 0.0, 60.0, default=2.0),
+    Field("schedule", "dwell_s", 0.0, 60.0, low_inclusive=True, default=0.5),
+    Field("schedule", "warmup_s", 0.0, 10.0, low_inclusive=True, default=0.3),
+    Field("schedule", "crossfade_s", 0.0, 10.0, default=0.2),
+)
+SCHEDULE_MAX_BANDS = 4
 # [requirements]: what every design must meet on every car of the box.
 REQUIREMENT_FIELDS: tuple[Field, ...] = (
     Field("requirements", "disk_margin", 0.0, 1.0, default=0.5),
@@ -94,7 +104,8 @@ REQUIREMENT_FIELDS: tuple[Field, ...] = (
 SPRING_LAWS = ("coil", "air")
 STATIC_STIFFNESS = ("passive", "levelling")
 DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
-LIST_FIELDS = {("design", "gamma_backoffs"), ("uncertainty", "sprung_mass_kg")}
+LIST_FIELDS = {("design", "gamma_backoffs"), ("uncertainty", "sprung_mass_kg"),
+               ("schedule", "sprung_mass_kg")}
 STRING_FIELDS: dict[tuple[str, str], str | None] = {
     ("road", "design_class"): None,
     ("uncertainty", "spring_law"): "coil",
@@ -157,6 +168,34 @@ class Requirements:
 
 
 @dataclass(frozen=True)
+class Schedule:
+    """Payload bands with a controller table each (edges in kg, strictly increasing, spanning the
+    [uncertainty] mass range), the hysteresis around each inner edge, the payload estimator's
+    time constant and the switch timing: the estimate must stay beyond an edge for ``dwell_s``,
+    then the incoming table runs beside the active one for ``warmup_s`` and their forces are
+    crossfaded over ``crossfade_s``."""
+
+    edges_kg: tuple[float, ...]
+    hysteresis_kg: float = 10.0
+    filter_time_constant_s: float = 2.0
+    dwell_s: float = 0.5
+    warmup_s: float = 0.3
+    crossfade_s: float = 0.2
+
+    @property
+    def bands(self) -> list[tuple[float, float]]:
+        """(lightest, heaviest) of every band."""
+        return list(zip(self.edges_kg, self.edges_kg[1:], strict=False))
+
+    def design_range(self, i: int) -> tuple[float, float]:
+        """Masses band ``i``'s table must serve: the band widened by the hysteresis into its
+        neighbours (at an edge either table may be active), within the outer edges."""
+        lo, hi = self.bands[i]
+        return (max(lo - self.hysteresis_kg, self.edges_kg[0]),
+                min(hi + self.hysteresis_kg, self.edges_kg[-1]))
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """Validated contents of a vehicle file (SI units).
 
@@ -185,6 +224,7 @@ class Vehicle:
     uncertainty: Uncertainty | None = None  # None: the nominal car only
     actuator: Actuator = field(default_factory=Actuator)
     requirements: Requirements = field(default_factory=Requirements)
+    schedule: Schedule | None = None  # None: one table for the whole box
 
     @property
     def dt(self) -> float:
@@ -302,7 +342,7 @@ def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-SECTION_FIELDS = UNCERTAINTY_FIELDS + ACTUATOR_FIELDS + REQUIREMENT_FIELDS
+SECTION_FIELDS = UNCERTAINTY_FIELDS + ACTUATOR_FIELDS + REQUIREMENT_FIELDS + SCHEDULE_FIELDS
 
 
 def _integer(path: Path, where: str, value: float) -> int:
@@ -356,6 +396,45 @@ def _requirements(path: Path, doc: dict[str, Any]) -> Requirements:
                                  num["extra_delay_samples"]), static)
 
 
+def _schedule(path: Path, doc: dict[str, Any], unc: Uncertainty | None,
+              dt: float) -> Schedule | None:
+    """Validated [schedule]; None when the section is absent."""
+    table = _lookup(doc, "schedule")
+    if table is None:
+        return None
+    where = "[schedule] sprung_mass_kg"
+    if unc is None:
+        raise _fail(path, "[schedule]", "needs an [uncertainty] section (the bands split its "
+                    "sprung-mass range)", table)
+    if unc.spring_law != "coil":
+        raise _fail(path, "[schedule]", "needs [uncertainty] spring_law = 'coil': the payload "
+                    "is estimated from the static deflection, which a load-proportional air "
+                    "spring does not change with the load", unc.spring_law)
+    edges = table.get("sprung_mass_kg")
+    if (not isinstance(edges, list) or not 3 <= len(edges) <= SCHEDULE_MAX_BANDS + 1
+            or any(isinstance(v, bool) or not isinstance(v, int | float)
+                   or not math.isfinite(v) for v in edges)):
+        raise _fail(path, where, f"must be a list of 3 to {SCHEDULE_MAX_BANDS + 1} band edges in "
+                    f"kg (2 to {SCHEDULE_MAX_BANDS} bands)", edges)
+    edges = [float(v) for v in edges]
+    if any(a >= b for a, b in zip(edges, edges[1:], strict=False)):
+        raise _fail(path, where, "must be strictly increasing", edges)
+    if (edges[0], edges[-1]) != unc.sprung_mass_range:
+        raise _fail(path, where, f"first and last edge must be [uncertainty] sprung_mass_kg = "
+                    f"{list(unc.sprung_mass_range)}", edges)
+    num = {f.key: _number(path, doc, f) for f in SCHEDULE_FIELDS}
+    narrowest = min(b - a for a, b in zip(edges, edges[1:], strict=False))
+    if not num["hysteresis_kg"] < narrowest / 2:
+        raise _fail(path, "[schedule] hysteresis_kg", f"must be below half the narrowest band "
+                    f"({narrowest / 2:g} kg)", num["hysteresis_kg"])
+    for key in ("filter_time_constant_s", "crossfade_s"):
+        if num[key] < dt:
+            raise _fail(path, f"[schedule] {key}", f"must be at least one sample period "
+                        f"({dt:g} s)", num[key])
+    return Schedule(tuple(edges), num["hysteresis_kg"], num["filter_time_constant_s"],
+                    num["dwell_s"], num["warmup_s"], num["crossfade_s"])
+
+
 def parse_vehicle(text: str, path: Path) -> Vehicle:
     """Parse and validate vehicle-file text; ``path`` is used for messages and provenance."""
     try:
@@ -390,6 +469,7 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
         raise _fail(path, "[sensors.suspension_deflection] full_scale_m",
                     f"must cover the stroke limit max_stroke_m = {s_max:g}", defl_fs)
 
+    uncertainty = _uncertainty(path, doc, ms, mu)
     return Vehicle(
         path=path,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
@@ -412,9 +492,10 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
                                    num[("sensors.body_acceleration", "full_scale_m_per_s2")],
                                    num[("sensors.body_acceleration", "noise_rms_m_per_s2")]),
         design=_design(path, doc),
-        uncertainty=_uncertainty(path, doc, ms, mu),
+        uncertainty=uncertainty,
         actuator=_actuator(path, doc),
         requirements=_requirements(path, doc),
+        schedule=_schedule(path, doc, uncertainty, 1.0 / rate),
     )
 
 

@@ -83,6 +83,17 @@ extern const ctrl_tables_t ctrl_tables;
 
 #endif /* CONTROLLER_TABLES_H */
 """
+    body = banner(result) + f"""{_proof_comment(t, proof, result.promise_N)}
+#include "controller_tables.h"
+
+{_table_arrays("", t, "CTRL_")}
+const ctrl_tables_t ctrl_tables = {_table_struct("", "CTRL_")};
+"""
+    return head, body
+
+
+def _proof_comment(t, proof, promise_N: float) -> str:
+    """The overflow proof and error promise of one table, as a C comment."""
     states = "\n".join(
         f" *   x{i}: {q_format(s)} (LSB {s:.6g}), |x{i}| <= {b} "
         f"({h:.2f} bits below INT32_MAX), row shift {sh}"
@@ -90,33 +101,140 @@ extern const ctrl_tables_t ctrl_tables;
                                               proof.state_headroom_bits, t.state_shift,
                                               strict=True)))
     accs = ", ".join(str(a) for a in t.bounds.state_acc)
-    width = t.nx + t.ny + 1
-    body = banner(result) + f"""/* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
+    return f"""/* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
 {states}
  *   output accumulator |acc| <= {t.bounds.out_acc}; state accumulators |acc_i| <= {accs}
  *   (INT64_MAX = 9223372036854775807; headroom {proof.acc_headroom_bits:.2f} bits).
- * |force - float controller| <= {result.promise_N:.4f} N for the same inputs and applied force. */
-#include "controller_tables.h"
+ * |force - float controller| <= {promise_N:.4f} N for the same inputs and applied force. */"""
 
-static const int32_t out_coef[CTRL_NX + CTRL_NY] = {{
+
+def _table_arrays(prefix: str, t, macro: str) -> str:
+    """The coefficient and shift arrays of one table (``macro``: the prefix of its NX, NY,
+    OUT_SHIFT and STATE_SHIFTS constants)."""
+    width = t.nx + t.ny + 1
+    return f"""static const int32_t {prefix}out_coef[{macro}NX + {macro}NY] = {{
 {_rows(t.out_coef, 4)}
 }};
 
-/* CTRL_NX rows of [x0..x{t.nx - 1}, y0, y1, u] */
-static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {{
+/* {macro}NX rows of [x0..x{t.nx - 1}, y0, y1, u] */
+static const int32_t {prefix}state_coef[{macro}NX * ({macro}NX + {macro}NY + 1)] = {{
 {chr(10).join(_rows(row, width) for row in t.state_coef)}
 }};
 
-static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;
+static const uint8_t {prefix}state_shift[{macro}NX] = {macro}STATE_SHIFTS;
+"""
 
-const ctrl_tables_t ctrl_tables = {{
-    .nx = CTRL_NX,
-    .ny = CTRL_NY,
-    .out_coef = out_coef,
-    .out_shift = CTRL_OUT_SHIFT,
-    .state_coef = state_coef,
-    .state_shift = state_shift,
+
+def _table_struct(prefix: str, macro: str) -> str:
+    return f"""{{
+    .nx = {macro}NX,
+    .ny = {macro}NY,
+    .out_coef = {prefix}out_coef,
+    .out_shift = {macro}OUT_SHIFT,
+    .state_coef = {prefix}state_coef,
+    .state_shift = {prefix}state_shift,
     .force_limit_raw = CTRL_FORCE_LIMIT_RAW,
+}}"""
+
+
+def controller_schedule(result: Result) -> tuple[str, str]:
+    """controller_schedule.h and .c: one table per payload band and the estimator's constants
+    (``sched_tables_t``, firmware/core/schedule.h); data only."""
+    sched, v = result.schedule, result.vehicle
+    if sched is None:
+        return _single_table_schedule(result)
+    st = sched.tables
+    proto_scale = result.protocol.input_scale[0]
+    head = _schedule_header(result, len(st.tables), f"""one per payload band of
+ * {v.path.name}'s [schedule], with the payload estimator's constants""")
+    parts = []
+    for b in sched.bands:
+        t, i = b.quantized.tables, b.index
+        macro = f"BAND{i}_"
+        m_lo, m_hi = b.vehicle.uncertainty.sprung_mass_range
+        parts.append(f"""/* Table {i}: {b.label}, proven on the box of sprung masses
+ * {m_lo:g}-{m_hi:g} kg ({b.quantized.realization} realisation); closed-loop static stiffness \
+{b.static_stiffness_N_per_m:.6g} N/m. */
+#define {macro}NX {t.nx}
+#define {macro}NY {t.ny}
+#define {macro}OUT_SHIFT {t.out_shift}
+#define {macro}STATE_SHIFTS {{{", ".join(str(s) for s in t.state_shift)}}}
+{_proof_comment(t, b.quantized.proof, b.quantized.proof.error_bound_raw * t.force_scale)}
+{_table_arrays(f"band{i}_", t, macro)}
+static const ctrl_tables_t band{i} = {_table_struct(f"band{i}_", macro)};
+""")
+    rows = []
+    for i, (up, down) in enumerate(zip(st.up_above, st.down_below, strict=True)):
+        rows.append(f"    {{&band{i}, {_c_int(up)}, {_c_int(down)}}},")
+    body = banner(result) + f"""/* Payload estimate
+ * p = rshr(defl_gain * SuspDefl + force_gain * Force, 16), Q15.16 kg over the nominal
+ * {v.ms:g} kg car (SuspDefl counts of {proto_scale:g} m, spring rate {v.ks:g} N/m), filtered with
+ * time constant T * 2^{st.filter_shift}; table i hands over to
+ * i + 1 above up_above (its upper edge + {v.schedule.hysteresis_kg:g} kg), to i - 1 below
+ * down_below. Dwell {st.dwell_steps}, warm-up {st.warmup_steps} and crossfade \
+{st.crossfade_steps} periods. */
+#include "controller_schedule.h"
+
+#include "controller_tables.h"
+
+{chr(10).join(parts)}
+static const sched_band_t bands[SCHED_TABLE_COUNT] = {{
+{chr(10).join(rows)}
+}};
+
+const sched_tables_t ctrl_schedule = {{
+    .count = SCHED_TABLE_COUNT,
+    .initial = {st.initial}u,
+    .defl_gain = {_c_int(st.defl_gain)},
+    .force_gain = {_c_int(st.force_gain)},
+    .filter_shift = {st.filter_shift}u,
+    .dwell_steps = {st.dwell_steps}u,
+    .warmup_steps = {st.warmup_steps}u,
+    .crossfade_steps = {st.crossfade_steps}u,
+    .bands = bands,
+}};
+"""
+    return head, body
+
+
+def _schedule_header(result: Result, count: int, what: str) -> str:
+    return banner(result) + f"""/* Load-scheduled controller tables: {what}
+ * (docs/firmware.md, "Load scheduling"). */
+#ifndef CONTROLLER_SCHEDULE_H
+#define CONTROLLER_SCHEDULE_H
+
+#include "schedule.h"
+
+#define SCHED_TABLE_COUNT {count}u
+
+extern const sched_tables_t ctrl_schedule;
+
+#endif /* CONTROLLER_SCHEDULE_H */
+"""
+
+
+def _single_table_schedule(result: Result) -> tuple[str, str]:
+    """No [schedule]: the one table ctrl_tables, never switching (sched_step is then ctrl_step)."""
+    head = _schedule_header(result, 1, f"""{result.vehicle.path.name} has no [schedule]:
+ * ctrl_tables alone, never switching""")
+    body = banner(result) + f"""#include "controller_schedule.h"
+
+#include "controller_tables.h"
+
+static const sched_band_t bands[SCHED_TABLE_COUNT] = {{
+    {{&ctrl_tables, 2147483647, {_c_int(INT32_MIN)}}},
+}};
+
+const sched_tables_t ctrl_schedule = {{
+    .count = SCHED_TABLE_COUNT,
+    .initial = 0u,
+    .defl_gain = 0,
+    .force_gain = 0,
+    .filter_shift = 1u,
+    .dwell_steps = 0u,
+    .warmup_steps = 0u,
+    .crossfade_steps = 1u,
+    .bands = bands,
 }};
 """
     return head, body
@@ -186,8 +304,10 @@ def render(result: Result) -> dict[str, str]:
     """Every file of firmware/generated/, name → text."""
     h, c = controller_tables(result)
     sh, sc = can_codecs(result)
-    return {"controller_tables.h": h, "controller_tables.c": c, "suspension.h": sh,
-            "suspension.c": sc, "protocol_constants.h": protocol_constants(result)}
+    files = {"controller_tables.h": h, "controller_tables.c": c, "suspension.h": sh,
+             "suspension.c": sc, "protocol_constants.h": protocol_constants(result)}
+    files["controller_schedule.h"], files["controller_schedule.c"] = controller_schedule(result)
+    return files
 
 
 def stale(out_dir: Path, files: dict[str, str]) -> list[str]:

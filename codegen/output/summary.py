@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+from codegen.model.variants import box
 from codegen.output.emit import q_format
 from codegen.pipeline import CONTROLLERS, LoopCheck, Result
 
@@ -25,7 +26,8 @@ def design_json(result: Result) -> dict:
         "controllers": controllers,
         "fixed": result.quantized.tables.to_json(),
         "fixed_controller": result.firmware_controller,
-    }
+    } | ({} if result.schedule is None else
+         {"schedule": result.schedule.tables.to_json()})
 
 
 def _loop(loop: LoopCheck) -> dict:
@@ -81,6 +83,41 @@ def summary(result: Result) -> dict:
                           "total": result.promise_N,
                           "rounding_rms_noise_model": q.proof.rounding_rms_raw * t.force_scale},
         "measured_error_N": {n: c.max_error_N for n, c in result.comparisons.items()},
+    } | ({} if result.schedule is None else {"schedule": schedule_summary(result)})
+
+
+def schedule_summary(result: Result) -> dict:
+    """The load schedule: per band its design, quantised loop and proof; the switching
+    constants; the payload-step golden run."""
+    sched, v = result.schedule, result.vehicle
+    st, comp = sched.tables, sched.comparison
+    switches = [int(k) for k in (comp.active[1:] != comp.active[:-1]).nonzero()[0] + 1]
+    return {
+        "edges_kg": list(v.schedule.edges_kg), "hysteresis_kg": v.schedule.hysteresis_kg,
+        "reference_mass_kg": v.ms, "initial_table": st.initial,
+        "filter_shift": st.filter_shift,
+        "filter_time_constant_s": v.dt * (1 << st.filter_shift),
+        "dwell_steps": st.dwell_steps, "warmup_steps": st.warmup_steps,
+        "crossfade_steps": st.crossfade_steps,
+        "up_above_kg": [t / (1 << 16) for t in st.up_above[:-1]],
+        "down_below_kg": [t / (1 << 16) for t in st.down_below[1:]],
+        "defl_gain": st.defl_gain, "force_gain": st.force_gain,
+        "error_bound_N": sched.promise_N,
+        "payload_step": {"max_error_N": comp.max_error_N, "switch_steps": switches,
+                         "tables": [int(comp.active[0])] + [int(comp.active[k])
+                                                            for k in switches]},
+        "bands": [{
+            "band": b.index, "label": b.label, "edges_kg": list(v.schedule.bands[b.index]),
+            "design_box_kg": list(b.vehicle.uncertainty.sprung_mass_range),
+            "nominal_kg": b.vehicle.ms,
+            "weights": b.design.weights, "gamma_used": b.design.gamma_used,
+            "realisation": b.quantized.realization,
+            "static_stiffness_N_per_m": b.static_stiffness_N_per_m,
+            "quantised_loop": _loop(b.quantized_loop),
+            "acc_headroom_bits": b.quantized.proof.acc_headroom_bits,
+            "error_bound_N": b.quantized.proof.error_bound_raw * b.quantized.tables.force_scale,
+            "linear_metrics": {k: b.design.linear_metrics[k] for k in ("passive", "c1")},
+        } for b in sched.bands],
     }
 
 
@@ -105,7 +142,41 @@ def robustness_json(result: Result) -> dict:
         out["designs"][name] = {"meets_every_requirement": check.reason is None,
                                 "first_failure": check.reason, "worst": worst,
                                 "cars": rows}
+    if result.schedule is not None:
+        out["schedule"] = schedule_robustness(result)
     return out
+
+
+def schedule_robustness(result: Result) -> dict:
+    """Per band: its C1 on its own box (every requirement); per car of the file's box: the table
+    the ECU runs at that mass (``tables_possible``: every table whose service range holds it,
+    two within the hysteresis of an edge) and that table's figures there."""
+    sched, v = result.schedule, result.vehicle
+    bands = []
+    for b in sched.bands:
+        check = b.design.robustness["c1"]
+        rows = [r.to_json() for r in check.cars]
+        bands.append({"band": b.index, "label": b.label,
+                      "design_box_kg": list(b.vehicle.uncertainty.sprung_mass_range),
+                      "meets_every_requirement": check.reason is None,
+                      "first_failure": check.reason, "worst": _worst(rows),
+                      "nominal": rows[0], "cars": rows})
+    cars = []
+    variants = box(v)
+    for i, car in enumerate(sched.bands[0].full_box.cars):
+        m = result.design.robustness["c1"].cars[i]
+        ms = variants[i].ms
+        table = next(b.index for b in sched.bands
+                     if ms < v.schedule.bands[b.index][1] or b.index == len(sched.bands) - 1)
+        possible = [b.index for b in sched.bands
+                    if b.vehicle.uncertainty.sprung_mass_range[0] <= ms
+                    <= b.vehicle.uncertainty.sprung_mass_range[1]]
+        row = sched.bands[table].full_box.cars[i].to_json()
+        cars.append({"car": car.name, "sprung_mass_kg": ms, "table": table,
+                     "tables_possible": possible, "scheduled": row,
+                     "single_table_rms_body_acc_vs_passive": m.to_json().get(
+                         "rms_body_acc_vs_passive")})
+    return {"bands": bands, "cars": cars}
 
 
 def _worst(rows: list[dict]) -> dict:
@@ -152,6 +223,23 @@ def robustness_table(doc: dict) -> str:
                      f"{f(w['static_sag_vs_passive'], '.3f'):>8}")
         if dd["first_failure"]:
             lines.append(f"  {'':<8}fails: {dd['first_failure']}")
+    if "schedule" in doc:
+        lines.append("  load schedule: C1 per band on its own box (RMS acc. vs passive: nominal,"
+                     " worst), then per car the table the ECU runs there")
+        for b in doc["schedule"]["bands"]:
+            w = b["worst"]
+            lines.append(f"  {b['label']:<24} box {b['design_box_kg'][0]:g}-"
+                         f"{b['design_box_kg'][1]:g} kg  "
+                         f"{'ok' if b['meets_every_requirement'] else 'FAILS'}  nominal "
+                         f"{b['nominal'].get('rms_body_acc_vs_passive', math.nan):.3f}  worst "
+                         f"{f(w['rms_body_acc_vs_passive'], '.3f')} "
+                         f"({(w['rms_body_acc_vs_passive'] or {}).get('car', '')})")
+        for c in doc["schedule"]["cars"]:
+            r = c["scheduled"]
+            acc = r.get("rms_body_acc_vs_passive")
+            lines.append(f"  {c['car']:<42} table {c['table']} "
+                         f"{'' if acc is None else format(acc, '.3f'):>6} (one table "
+                         f"{c['single_table_rms_body_acc_vs_passive'] or math.nan:.3f})")
     lines.append("  c1 per car: max|λ|, RMS acc (m/s²) and vs passive, 3σ stroke/load/force "
                  "ratios, disk margin, delay margin (samples), sag (mm) vs passive")
     for r in doc["designs"]["c1"]["cars"]:

@@ -12,7 +12,10 @@ per sequence, header ``defl_raw,acc_raw,force_raw,force_float_N``, one row per s
   that keep the force out of the clamp, so every output count is compared;
 * ``random_int16``: independent uniform int16 samples;
 * ``saturating``: acceleration held at +/- full scale for 400-step blocks, which drives the force
-  into the clamp both ways.
+  into the clamp both ways;
+* ``schedule_payload_step`` (vehicles with a ``[schedule]``): a payload step on and off that makes
+  the load schedule switch tables up and back down (:func:`payload_step`), run through the
+  schedule model (:func:`compare_schedule`).
 
 ``force_raw`` is :class:`codegen.implement.fixedpoint.FixedController`; ``force_float_N`` is the
 float
@@ -32,6 +35,13 @@ import numpy as np
 from codegen.analysis.discretize import DiscreteController, DiscretePlant
 from codegen.files import write_text_atomic
 from codegen.implement.fixedpoint import INT16_MAX, INT16_MIN, FixedController, FixedTables
+from codegen.implement.scheduling import (
+    ALPHA_BITS,
+    CROSSFADE,
+    STEADY,
+    ScheduledController,
+    ScheduleTables,
+)
 
 SEED = 20220171  # fixed: golden vectors are reproducible
 
@@ -127,3 +137,70 @@ def write_csv(path: Path, comp: Comparison) -> Path:
     lines += [f"{d},{a},{f},{g:.6f}" for (d, a), f, g in zip(comp.inputs, comp.force_raw,
                                                                comp.force_float, strict=True)]
     return write_text_atomic(path, "\n".join(lines) + "\n", encoding="ascii")
+
+
+# The load schedule's golden sequence (codegen.implement.scheduling): its file name starts with
+# SCHEDULE_PREFIX, which tells the C runners to step the schedule instead of ctrl_tables.
+SCHEDULE_PREFIX = "schedule_"
+PAYLOAD_KG = 100.0            # put on at PAYLOAD_ON_S, taken off at PAYLOAD_OFF_S
+PAYLOAD_ON_S, PAYLOAD_OFF_S, PAYLOAD_END_S = 1.0, 6.0, 11.0
+
+
+@dataclass(frozen=True)
+class ScheduleComparison(Comparison):
+    """A schedule sequence: besides the forces, the active table after each step."""
+
+    active: np.ndarray = None
+
+
+def payload_step(vehicle, proto, schedule: ScheduleTables, stiffness) -> np.ndarray:
+    """Raw sensor counts of a payload step (N x 2): the static deflection of +PAYLOAD_KG under
+    the initial table's closed-loop stiffness ``stiffness[initial]`` (N/m) from PAYLOAD_ON_S to
+    PAYLOAD_OFF_S, on top of seeded noise of about 0.2 mm and 0.3 m/s² (a road's ripple the
+    estimator filters out). The estimate crosses the next band's edge plus the hysteresis both
+    ways, so the sequence switches up and back down."""
+    rng = np.random.default_rng(SEED + 2)
+    n = round(PAYLOAD_END_S / vehicle.dt)
+    t = np.arange(n) * vehicle.dt
+    sag = -PAYLOAD_KG * vehicle.g / stiffness[schedule.initial]
+    defl = np.where((t >= PAYLOAD_ON_S) & (t < PAYLOAD_OFF_S), sag, 0.0)
+    defl = defl + 2e-4 * rng.standard_normal(n)
+    acc = 0.3 * rng.standard_normal(n)
+    return to_counts(np.column_stack([defl, acc]), proto.input_scale)
+
+
+def compare_schedule(schedule: ScheduleTables, float_raw: list[DiscreteController],
+                     inputs: np.ndarray, name: str = SCHEDULE_PREFIX + "payload_step"
+                     ) -> ScheduleComparison:
+    """The fixed schedule model and the float tables (raw coordinates) on the same inputs: the
+    float side takes the model's switching decisions (table, phase, crossfade weight) and, as in
+    :func:`compare`, the applied fixed force, so the difference is bounded by the largest
+    table's promise (a crossfade is a convex mix of two tables' errors)."""
+    model = ScheduledController(schedule)
+    xf = [np.zeros(f.nx) for f in float_raw]
+    lim = schedule.tables[0].force_limit_raw
+    force_raw = np.empty(len(inputs), np.int64)
+    force_float = np.empty(len(inputs))
+    active = np.empty(len(inputs), np.int64)
+
+    def out(i: int, y: np.ndarray) -> float:
+        f = float_raw[i]
+        return min(max(float(f.C[0] @ xf[i] + f.D[0] @ y), -lim), lim)
+
+    for k, (d, acc) in enumerate(inputs):
+        y = np.array([d, acc], float)
+        a, b, phase, count = model.active, model.incoming, model.phase, model.count
+        uf = out(a, y)
+        if phase == CROSSFADE:
+            alpha = ((count + 1) << ALPHA_BITS) / schedule.crossfade_steps / (1 << ALPHA_BITS)
+            uf += alpha * (out(b, y) - uf)
+        u = model.step(int(d), int(acc))
+        for i in {a, b} if phase != STEADY else {a}:
+            f = float_raw[i]
+            xf[i] = f.A @ xf[i] + f.B @ y + f.E[:, 0] * u
+        if phase == STEADY and model.phase != STEADY:
+            xf[model.incoming] = np.zeros(float_raw[model.incoming].nx)
+        force_raw[k], force_float[k], active[k] = u, uf * schedule.tables[0].force_scale, \
+            model.active
+    return ScheduleComparison(name, np.asarray(inputs), force_raw, force_float,
+                              schedule.tables[0].force_scale, active)

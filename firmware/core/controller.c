@@ -98,12 +98,16 @@ static inline int64_t dot_state_input(const int32_t *coef, const int32_t *x, uns
  * sum is an int64 Q(63-shift).shift accumulator (the force term |u| <= force_limit_raw is inside
  * the proven bound too), brought back to integers by rshr (round to nearest, ties up) and
  * saturated to int32 (fixed_rshr_sat32), the force then saturated at +-force_limit_raw. */
-static inline int32_t step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], unsigned nx,
-                           unsigned ny, uint8_t out_shift, const uint8_t state_shift[])
+static inline int32_t output(const ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[],
+                             unsigned nx, unsigned ny, uint8_t out_shift)
 {
-    const int32_t u =
-        fixed_clamp(fixed_rshr_sat32(dot_state_input(t->out_coef, s->x, nx, y, ny), out_shift),
-                    t->force_limit_raw);
+    return fixed_clamp(fixed_rshr_sat32(dot_state_input(t->out_coef, s->x, nx, y, ny), out_shift),
+                       t->force_limit_raw);
+}
+
+static inline void update(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], int32_t u,
+                          unsigned nx, unsigned ny, const uint8_t state_shift[])
+{
     const unsigned row_len = nx + ny + 1u;
     int32_t next[CTRL_MAX_STATES];
     for (unsigned i = 0; i < nx; ++i) {
@@ -114,6 +118,13 @@ static inline int32_t step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_
     for (unsigned i = 0; i < nx; ++i) {
         s->x[i] = next[i];
     }
+}
+
+static inline int32_t step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], unsigned nx,
+                           unsigned ny, uint8_t out_shift, const uint8_t state_shift[])
+{
+    const int32_t u = output(s, t, y, nx, ny, out_shift);
+    update(s, t, y, u, nx, ny, state_shift);
     return u;
 }
 
@@ -128,4 +139,14 @@ int32_t ctrl_step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
         return step(s, t, y, CTRL_NX, CTRL_NY, CTRL_OUT_SHIFT, generated_state_shift);
     }
     return step(s, t, y, t->nx, t->ny, t->out_shift, t->state_shift);
+}
+
+int32_t ctrl_output(const ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
+{
+    return output(s, t, y, t->nx, t->ny, t->out_shift);
+}
+
+void ctrl_update(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], int32_t u_applied)
+{
+    update(s, t, y, fixed_clamp(u_applied, t->force_limit_raw), t->nx, t->ny, t->state_shift);
 }

@@ -41,4 +41,12 @@ void ctrl_reset(ctrl_state_t *s);
  * advances s to x_{k+1}. Precondition: ctrl_tables_valid(t). */
 int32_t ctrl_step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[]);
 
+/* The two halves of ctrl_step, for a force that is not this table's own (a crossfade of two
+ * tables, firmware/core/schedule.h): ctrl_output() is the clamped u_k from x_k (s unchanged);
+ * ctrl_update() advances s with the applied force u_applied, clamped to +-force_limit_raw (the
+ * bound the overflow proof assumes). ctrl_step() = ctrl_output(), then ctrl_update() with it.
+ * Precondition: ctrl_tables_valid(t). */
+int32_t ctrl_output(const ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[]);
+void ctrl_update(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], int32_t u_applied);
+
 #endif

@@ -42,12 +42,13 @@ static void send_force(ecu_t *ecu)
 
 static void send_status(ecu_t *ecu)
 {
-    struct suspension_ecu_status_t msg = {0, 0, 0, 0, 0, 0, 0};
+    struct suspension_ecu_status_t msg = {0, 0, 0, 0, 0, 0, 0, 0};
     msg.ecu_mode = (uint8_t)ecu->sup.mode;
     msg.fault_flags = sup_take_flags(&ecu->sup);
     msg.rejected_frames = ecu->sup.rejected;
     msg.missed_frames = ecu->sup.missed;
     msg.overruns = ecu->sup.overruns;
+    msg.active_table = (ecu->schedule != NULL) ? ecu->sched.active : 0u;
     hal_can_frame_t frame = empty_frame(SUSPENSION_ECU_STATUS_FRAME_ID);
     (void)suspension_ecu_status_pack(frame.data, &msg, sizeof frame.data);
     e2e_protect(&ecu->status_tx, SUSPENSION_ECU_STATUS_FRAME_ID, frame.data);
@@ -119,10 +120,17 @@ static void run_period(ecu_t *ecu, sup_period_t period)
     resync_on_failsafe_entry(ecu, before);
     if (action == SUP_RUN_RESET) {
         ctrl_reset(&ecu->ctrl);
+        sched_reset(&ecu->sched);
     }
-    /* |force| <= Fmax by construction: ctrl_step clamps, the ramp only shrinks |force|. */
-    ecu->force_raw = (action == SUP_RAMP) ? toward_zero(ecu->force_raw, ecu->ramp_step_raw)
-                                          : ctrl_step(&ecu->ctrl, ecu->tables, ecu->y_held);
+    /* |force| <= Fmax by construction: ctrl_step clamps, sched_step crossfades clamped forces,
+     * the ramp only shrinks |force|. */
+    if (action == SUP_RAMP) {
+        ecu->force_raw = toward_zero(ecu->force_raw, ecu->ramp_step_raw);
+    } else if (ecu->schedule != NULL) {
+        ecu->force_raw = sched_step(&ecu->sched, ecu->schedule, ecu->y_held);
+    } else {
+        ecu->force_raw = ctrl_step(&ecu->ctrl, ecu->tables, ecu->y_held);
+    }
     send_force(ecu);
     ecu->steps = add_sat32(ecu->steps);
     if (--ecu->steps_to_status == 0u) {
@@ -144,6 +152,7 @@ static void check_duration(ecu_t *ecu, uint32_t start_us)
 bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *config)
 {
     ecu->tables = NULL;
+    ecu->schedule = NULL;
     if (!ctrl_tables_valid(tables) || tables->ny != ECU_NUM_INPUTS || config == NULL ||
         config->period_us == 0u || config->silence_timeout_us == 0u ||
         (config->run_mode != ECU_TRIGGERED && config->run_mode != ECU_PERIODIC)) {
@@ -173,6 +182,18 @@ bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *confi
     ecu->ticked = false;
     ecu->steps = 0;
     ecu->tx_failures = 0;
+    return true;
+}
+
+bool ecu_use_schedule(ecu_t *ecu, const sched_tables_t *schedule)
+{
+    if (ecu->tables == NULL || !sched_tables_valid(schedule) ||
+        schedule->bands[0].table->ny != ECU_NUM_INPUTS ||
+        schedule->bands[0].table->force_limit_raw != ecu->tables->force_limit_raw) {
+        return false;
+    }
+    ecu->schedule = schedule;
+    sched_start(&ecu->sched, schedule);
     return true;
 }
 

@@ -11,6 +11,7 @@
 #include "controller.h"
 #include "e2e.h"
 #include "hal.h"
+#include "schedule.h"
 #include "supervisor.h"
 
 #define ECU_STATUS_PERIOD       PROTO_STATUS_PERIOD_STEPS /* control steps between EcuStatus frames */
@@ -28,8 +29,10 @@ typedef struct {
 
 typedef struct {
     const ctrl_tables_t *tables;
+    const sched_tables_t *schedule; /* NULL: the one table `tables` (ecu_use_schedule) */
     ecu_config_t config;
     ctrl_state_t ctrl;
+    sched_state_t sched;
     supervisor_t sup;
     e2e_receiver_t rx;
     e2e_sender_t force_tx;
@@ -50,6 +53,11 @@ typedef struct {
 /* false (and the ECU unusable) when the tables fail ctrl_tables_valid(), do not have
  * ECU_NUM_INPUTS inputs, or the config is out of range. Reads hal_time_us(). */
 bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *config);
+
+/* From now on run the load schedule instead of the one table (EcuStatus.ActiveTable names the
+ * active table); false, and nothing changed, when ecu_init() failed or the schedule fails
+ * sched_tables_valid(), has not ECU_NUM_INPUTS inputs or another force limit than the tables. */
+bool ecu_use_schedule(ecu_t *ecu, const sched_tables_t *schedule);
 
 /* Triggered mode: one received frame; a SensorFrame runs one control step and is answered by one
  * ForceCmd. Other identifiers are ignored. */

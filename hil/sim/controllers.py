@@ -6,8 +6,9 @@ In-process links run the discrete form of docs/architecture.md from ``build/code
     x_{k+1}   = A x_k + B y_k + E u_k,                 y_k = [susp_defl_k, body_acc_k],  x_0 = 0,
 
 in float (``float`` = the C1 design, ``c2``, ``lqg``, ``passive``) or bit-exact fixed point
-(``fixed``, through ``codegen.implement.fixedpoint``). The firmware over CAN is a link made by
-``hil.can.link``.
+(``fixed``, through ``codegen.implement.fixedpoint``; ``scheduled``, the load-scheduled tables
+with the payload estimator and the crossfading switch, ``codegen.implement.scheduling``). The
+firmware over CAN is a link made by ``hil.can.link``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from codegen.inputs.vehicle import Vehicle
 DEFAULT_DESIGN = Path(__file__).resolve().parents[2] / "build" / "codegen" / "design.json"
 # CLI controller name -> design.json controller key (``fixed`` and ``firmware`` run the c1 tables).
 DESIGN_KEYS = {"float": "c1", "c2": "c2", "lqg": "lqg", "passive": "passive"}
-IN_PROCESS = (*DESIGN_KEYS, "fixed")
+IN_PROCESS = (*DESIGN_KEYS, "fixed", "scheduled")
 ALL_CONTROLLERS = ("firmware", *IN_PROCESS)
 
 
@@ -129,22 +130,46 @@ class FixedLink(InProcessLink):
         try:
             tables = FixedTables.from_json(fixed)
         except (TypeError, ValueError) as exc:
-            raise DesignError(f"fixed: {exc}") from None
+            raise DesignError(f"{name}: {exc}") from None
         self.input_scale = tables.input_scale
         self.force_scale = tables.force_scale
         self.controller = FixedController(tables)
 
-    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+    def raw(self, susp_defl_m: float, body_acc_m_s2: float) -> list[int]:
+        """The sensor readings as their whole DBC counts."""
         raw = []
         for i, value in enumerate((susp_defl_m, body_acc_m_s2)):
             counts = value / self.input_scale[i]
             if abs(counts - round(counts)) > 1e-6:  # readings are whole DBC counts
-                raise DesignError(f"fixed.input_scale[{i}] = {self.input_scale[i]!r}: the sensor "
-                                  f"reading {value!r} is not a whole number of its counts "
+                raise DesignError(f"{self.name}.input_scale[{i}] = {self.input_scale[i]!r}: the "
+                                  f"sensor reading {value!r} is not a whole number of its counts "
                                   "(tables made for another DBC scaling?)")
             raw.append(round(counts))
-        return self.controller.step(*raw) * self.force_scale
+        return raw
 
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        return self.controller.step(*self.raw(susp_defl_m, body_acc_m_s2)) * self.force_scale
+
+
+class ScheduledLink(FixedLink):
+    """The load schedule, bit-exact with firmware/core/schedule.c
+    (``codegen.implement.scheduling``); ``active`` lists the active table after every step."""
+
+    def __init__(self, schedule: dict, name: str = "scheduled") -> None:
+        from codegen.implement.scheduling import ScheduledController, ScheduleTables
+
+        try:
+            tables = ScheduleTables.from_json(schedule)
+        except (TypeError, ValueError) as exc:
+            raise DesignError(f"{name}: {exc}") from None
+        super().__init__(schedule["tables"][0], name)
+        self.controller = ScheduledController(tables)
+        self.active: list[int] = []
+
+    def step(self, susp_defl_m: float, body_acc_m_s2: float) -> float:
+        u = self.controller.step(*self.raw(susp_defl_m, body_acc_m_s2))
+        self.active.append(self.controller.active)
+        return u * self.force_scale
 
 
 @dataclass(frozen=True)
@@ -156,6 +181,7 @@ class Design:
     force_limit: float
     controllers: dict
     fixed: dict | None
+    schedule: dict | None = None
 
     def link(self, name: str) -> ControllerLink:
         """A fresh in-process link: ``float``, ``c2``, ``lqg``, ``passive`` or ``fixed``."""
@@ -163,6 +189,11 @@ class Design:
             if self.fixed is None:
                 raise DesignError(f"{self.path}: fixed: missing (needed by --controller fixed)")
             return FixedLink(self.fixed)
+        if name == "scheduled":
+            if self.schedule is None:
+                raise DesignError(f"{self.path}: schedule: missing (needed by --controller "
+                                  "scheduled: the vehicle file has no [schedule])")
+            return ScheduledLink(self.schedule)
         if name not in DESIGN_KEYS:
             raise DesignError(f"controller {name!r}: not an in-process controller; "
                               f"choose from {', '.join(IN_PROCESS)}")
@@ -210,4 +241,4 @@ def load_design(vehicle: Vehicle, path: str | Path = DEFAULT_DESIGN) -> Design:
     if not isinstance(controllers, dict):
         raise DesignError(f"{path}: controllers: must be an object")
     return Design(path, float(doc["dt_s"]), float(doc["force_limit_N"]), controllers,
-                  doc.get("fixed"))
+                  doc.get("fixed"), doc.get("schedule"))

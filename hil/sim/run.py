@@ -294,9 +294,15 @@ def summary_line(result: dict) -> str:
     wall, frames = result["wall"], result["frames"]
     bus = (f", {frames['sent']} frames sent, {frames['lost']} lost, {frames['e2e_errors']} E2E "
            "errors" if frames.get("sent") else "")
+    sched = result.get("schedule")
+    switches = ("; tables " + " -> ".join(
+        [str(sched["initial"])] + [f"{s['to']} at {s['t_s']:.3f} s (max force step "
+                                   f"{s['max_force_step_N']:.1f} N)" for s in sched["switches"]])
+        + f", elsewhere max force step {sched['max_force_step_elsewhere_N'] or 0:.1f} N"
+        if sched else "")
     return (f"{result['scenario']}/{result['controller']}: {wall['steps']} steps in "
             f"{wall['loop_s']:.1f} s ({wall['steps_per_s']:.0f} steps/s){bus}; RMS body acc "
-            f"{result['rms']['body_acc']:.3f} m/s²")
+            f"{result['rms']['body_acc']:.3f} m/s²{switches}")
 
 
 def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
@@ -389,11 +395,37 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     if reference is not None:
         ref_trace = traces[1]
     arrays = {"t": t, "zr": zr, **vars(main)}
+    active = getattr(link, "active", None)  # a load-scheduled link: the table after each step
+    if active is not None:
+        arrays["active_table"] = np.asarray(active[-t.size:], np.int64)
+        result["schedule"] = schedule_switches(t, main.force, arrays["active_table"])
     if ref_trace is not None:
         _attach_reference(result, arrays, ref_trace)
     write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return add_plots(out_dir, vehicle) if plots else result
+
+
+SWITCH_WINDOW_S = 1.0   # force steps judged within this before and after a table switch
+
+
+def schedule_switches(t: np.ndarray, force: np.ndarray, active: np.ndarray) -> dict:
+    """Table index over time and the force around every switch: the largest per-period force
+    change within SWITCH_WINDOW_S of the switch (warm-up and crossfade end at the switch) next to
+    the largest one elsewhere in the run (the road's own)."""
+    step = np.abs(np.diff(force, prepend=force[:1]))
+    at = np.flatnonzero(active[1:] != active[:-1]) + 1
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    near = np.zeros(t.size, bool)
+    switches = []
+    for k in at:
+        window = np.abs(t - t[k]) <= SWITCH_WINDOW_S
+        near |= window
+        switches.append({"t_s": float(t[k]), "from": int(active[k - 1]), "to": int(active[k]),
+                         "max_force_step_N": float(step[window].max())})
+    return {"tables": sorted({int(a) for a in active}), "initial": int(active[0]),
+            "switches": switches, "dt_s": dt,
+            "max_force_step_elsewhere_N": float(step[~near].max()) if (~near).any() else None}
 
 
 def _attach_reference(result: dict, arrays: dict, ref_trace: Trace) -> None:

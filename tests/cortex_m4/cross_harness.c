@@ -20,6 +20,7 @@
 #include <stdint.h>
 
 #include "controller.h"
+#include "controller_schedule.h"
 #include "controller_tables.h"
 #include "cross_io.h"
 #include "ecu.h"
@@ -221,12 +222,33 @@ static int64_t commanded_force(uint8_t sensor_counter)
     return commands == 1u ? force : INT32_MIN;
 }
 
+/* A file whose name starts with "schedule_" (codegen.verify.golden.SCHEDULE_PREFIX) is the load
+ * schedule's sequence: stepped through sched_step(), the ECUs run ctrl_schedule. */
+static bool is_schedule_file(const char *path)
+{
+    static const char prefix[] = "schedule_";
+    const char *base = path;
+    for (const char *p = path; *p != '\0'; ++p) {
+        if (*p == '/') {
+            base = p + 1;
+        }
+    }
+    for (size_t i = 0; i + 1u < sizeof prefix; ++i) {
+        if (base[i] != prefix[i]) {
+            return false;
+        }
+    }
+    return true;
+}
+
 /* Runs one golden file; returns 2 on bad input (nothing more is checked), else 0. */
 static int run_file(const char *path, writer_t *out, tally_t *tally)
 {
     static golden_csv_t csv;
     static ecu_t triggered;
     static ecu_t periodic;
+    static sched_state_t sched;
+    const bool scheduled = is_schedule_file(path);
     ctrl_state_t state;
     golden_csv_row_t row;
     check_t vs_golden = {"ctrl_step force equals the golden force_raw", 0u, 0u, 0, 0};
@@ -256,8 +278,11 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
                                                  SILENCE_TIMEOUT_PERIODS * CTRL_SAMPLE_PERIOD_US};
     mock_hal_reset();
     ctrl_reset(&state);
+    sched_start(&sched, &ctrl_schedule);
     if (!ecu_init(&triggered, &ctrl_tables, &triggered_config) ||
-        !ecu_init(&periodic, &ctrl_tables, &periodic_config)) {
+        !ecu_init(&periodic, &ctrl_tables, &periodic_config) ||
+        (scheduled && (!ecu_use_schedule(&triggered, &ctrl_schedule) ||
+                       !ecu_use_schedule(&periodic, &ctrl_schedule)))) {
         put_str(&console_line, "error: ecu_init rejected the generated tables or the config\n");
         console_flush();
         io_close(handle);
@@ -278,7 +303,8 @@ static int run_file(const char *path, writer_t *out, tally_t *tally)
         const int16_t acc = row.acc_raw;
 
         const int32_t y[CTRL_NY] = {defl, acc};
-        const int32_t force = ctrl_step(&state, &ctrl_tables, y);
+        const int32_t force =
+            scheduled ? sched_step(&sched, &ctrl_schedule, y) : ctrl_step(&state, &ctrl_tables, y);
         const uint8_t counter = (uint8_t)(rows % E2E_COUNTER_MODULUS);
         const hal_can_frame_t frame = sensor_frame(counter, defl, acc);
         mock_advance(CTRL_SAMPLE_PERIOD_US);

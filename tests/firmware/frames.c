@@ -40,5 +40,6 @@ bool decode_status(const hal_can_frame_t *frame, ecu_status_t *out)
     out->rejected = msg.rejected_frames;
     out->missed = msg.missed_frames;
     out->overruns = msg.overruns;
+    out->active_table = msg.active_table;
     return true;
 }

@@ -25,6 +25,7 @@ typedef struct {
     uint16_t rejected;
     uint16_t missed;
     uint8_t overruns;
+    uint8_t active_table;
 } ecu_status_t;
 
 /* false when the frame has another identifier or length. */

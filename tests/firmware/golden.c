@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "controller.h"
+#include "controller_schedule.h"
 #include "controller_tables.h"
 #include "golden_csv.h"
 #include "testing.h"
@@ -52,6 +53,11 @@ static void golden_file(const char *path)
     r->readable = true;
     ctrl_state_t state;
     ctrl_reset(&state);
+    /* codegen.verify.golden.SCHEDULE_PREFIX: the load schedule's sequence, stepped through it */
+    const char *base = strrchr(path, '/');
+    const bool scheduled = strncmp(base ? base + 1 : path, "schedule_", 9u) == 0;
+    static sched_state_t sched;
+    sched_start(&sched, &ctrl_schedule);
     golden_csv_row_t row;
     golden_csv_status_t status;
     while ((status = golden_csv_next(&csv, &row)) == GOLDEN_CSV_ROW) {
@@ -62,7 +68,8 @@ static void golden_file(const char *path)
             break;
         }
         const int32_t y[2] = {row.defl_raw, row.acc_raw};
-        const int32_t u = ctrl_step(&state, &ctrl_tables, y);
+        const int32_t u =
+            scheduled ? sched_step(&sched, &ctrl_schedule, y) : ctrl_step(&state, &ctrl_tables, y);
         if (u != row.force_raw) {
             if (r->mismatches++ == 0) {
                 testing_fail(__FILE__, __LINE__, "%s:%lu: step %ld: C force %ld, golden %ld", path,

@@ -1,5 +1,6 @@
 /* Golden-vector tests: each CSV (golden_csv.h: one row per step from x = 0, written by codegen)
- * is run through ctrl_step() with the generated ctrl_tables. */
+ * is run through ctrl_step() with the generated ctrl_tables; a file named schedule_* through
+ * sched_step() with the generated ctrl_schedule. */
 #ifndef GOLDEN_H
 #define GOLDEN_H
 

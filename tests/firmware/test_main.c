@@ -110,6 +110,7 @@ int main(int argc, char **argv)
 
     run_fixedpoint_tests();
     run_controller_tests();
+    run_schedule_tests();
     run_e2e_tests();
     run_codec_tests();
     run_supervisor_tests();

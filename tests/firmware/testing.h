@@ -33,6 +33,7 @@ void testing_note(const char *format, ...) __attribute__((format(printf, 1, 2)))
 /* The suites (one per file). */
 void run_fixedpoint_tests(void);
 void run_controller_tests(void);
+void run_schedule_tests(void);
 void run_e2e_tests(void);
 void run_codec_tests(void);
 void run_supervisor_tests(void);

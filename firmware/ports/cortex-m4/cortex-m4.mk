@@ -45,6 +45,7 @@ endif
 # The control core and the generated tables/codecs, built once per target and linked unchanged
 # into the ECU image and the QEMU harness: the cross-test runs the very objects the ECU runs.
 M4_CORE_SRC := $(wildcard $(M4_CORE_DIR)/*.c) $(M4_GEN_DIR)/controller_tables.c \
+               $(M4_GEN_DIR)/controller_schedule.c \
                $(M4_GEN_DIR)/suspension.c
 M4_CORE_OBJ := $(patsubst %.c,$(M4_BUILD)/obj/%.o,$(M4_CORE_SRC))
 # The core is the per-frame path: built for speed as on the host (FW_OPT: ctrl_step's loops over
