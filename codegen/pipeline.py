@@ -199,9 +199,7 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
                 f"{band.static_stiffness_N_per_m:.6g} N/m")
         tables = schedule_tables(vehicle, proto, bands)
         comp = golden.compare_schedule(tables, [b.quantized.float_raw for b in bands],
-                                       golden.payload_step(vehicle, proto, tables,
-                                                           [b.static_stiffness_N_per_m
-                                                            for b in bands]))
+                                       golden.payload_step(vehicle, proto))
         limit = max(b.quantized.proof.error_bound_raw for b in bands) * proto.force_scale
         if comp.max_error_N > limit:
             raise QuantizationError(f"{comp.name}: measured |fixed − float| {comp.max_error_N:.4g}"

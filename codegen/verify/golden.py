@@ -13,9 +13,9 @@ per sequence, header ``defl_raw,acc_raw,force_raw,force_float_N``, one row per s
 * ``random_int16``: independent uniform int16 samples;
 * ``saturating``: acceleration held at +/- full scale for 400-step blocks, which drives the force
   into the clamp both ways;
-* ``schedule_payload_step`` (vehicles with a ``[schedule]``): a payload step on and off that makes
-  the load schedule switch tables up and back down (:func:`payload_step`), run through the
-  schedule model (:func:`compare_schedule`).
+* ``schedule_payload_step`` (vehicles with a ``[schedule]``): a payload step on, then the body
+  lifted, which makes the load schedule switch tables up and down (:func:`payload_step`), run
+  through the schedule model (:func:`compare_schedule`).
 
 ``force_raw`` is :class:`codegen.implement.fixedpoint.FixedController`; ``force_float_N`` is the
 float
@@ -142,8 +142,8 @@ def write_csv(path: Path, comp: Comparison) -> Path:
 # The load schedule's golden sequence (codegen.implement.scheduling): its file name starts with
 # SCHEDULE_PREFIX, which tells the C runners to step the schedule instead of ctrl_tables.
 SCHEDULE_PREFIX = "schedule_"
-PAYLOAD_KG = 100.0            # put on at PAYLOAD_ON_S, taken off at PAYLOAD_OFF_S
-PAYLOAD_ON_S, PAYLOAD_OFF_S, PAYLOAD_END_S = 1.0, 6.0, 11.0
+PAYLOAD_KG = 100.0            # static deflection of ± this on the nominal spring
+PAYLOAD_ON_S, PAYLOAD_OFF_S, PAYLOAD_END_S = 1.0, 5.0, 11.0
 
 
 @dataclass(frozen=True)
@@ -153,17 +153,18 @@ class ScheduleComparison(Comparison):
     active: np.ndarray = None
 
 
-def payload_step(vehicle, proto, schedule: ScheduleTables, stiffness) -> np.ndarray:
-    """Raw sensor counts of a payload step (N x 2): the static deflection of +PAYLOAD_KG under
-    the initial table's closed-loop stiffness ``stiffness[initial]`` (N/m) from PAYLOAD_ON_S to
-    PAYLOAD_OFF_S, on top of seeded noise of about 0.2 mm and 0.3 m/s² (a road's ripple the
-    estimator filters out). The estimate crosses the next band's edge plus the hysteresis both
-    ways, so the sequence switches up and back down."""
+def payload_step(vehicle, proto) -> np.ndarray:
+    """Raw sensor counts (N x 2) that drive the payload estimate across the band edges both ways:
+    the passive static deflection of +PAYLOAD_KG from PAYLOAD_ON_S, of −PAYLOAD_KG (the body
+    lifted) from PAYLOAD_OFF_S to PAYLOAD_END_S, on seeded noise of about 0.2 mm and 0.3 m/s².
+    Open loop (the inputs of a bit-exactness test need not be a physical run): the estimate
+    −ks d + u sees the deflection and the tables' own force, and the schedule switches up, back
+    down and further down."""
     rng = np.random.default_rng(SEED + 2)
     n = round(PAYLOAD_END_S / vehicle.dt)
     t = np.arange(n) * vehicle.dt
-    sag = -PAYLOAD_KG * vehicle.g / stiffness[schedule.initial]
-    defl = np.where((t >= PAYLOAD_ON_S) & (t < PAYLOAD_OFF_S), sag, 0.0)
+    sag = PAYLOAD_KG * vehicle.g / vehicle.ks
+    defl = np.where(t < PAYLOAD_ON_S, 0.0, np.where(t < PAYLOAD_OFF_S, -sag, sag))
     defl = defl + 2e-4 * rng.standard_normal(n)
     acc = 0.3 * rng.standard_normal(n)
     return to_counts(np.column_stack([defl, acc]), proto.input_scale)
