@@ -230,7 +230,7 @@ FAULT_NAMES = "SENSOR_TIMEOUT CRC_ERRORS SEQUENCE_ERRORS SIGNAL_OUT_OF_RANGE LOO
     (f'"{FAULT_NAMES} REPEATED_FRAMES"', '""', r"FaultFlags: needs a FaultBits attribute"),
     ('VAL_ 768 EcuMode 0 "INIT" 1 "ACTIVE" 2 "FAILSAFE" 3 "RECOVERY" ;', "",
      r"EcuStatus.EcuMode: needs a value table"),
-    ('3 "RECOVERY"', '16 "RECOVERY"', r"EcuMode value 16 \(RECOVERY\) does not fit 4 bits"),
+    ('3 "RECOVERY"', '16 "RECOVERY"', r"EcuMode value 16 \(RECOVERY\) does not fit 2 bits"),
     ("BO_ 768 EcuStatus: 8 ECU", "BO_ 768 EcuStatus: 12 ECU", r"must be .* 8 bytes, is 12"),
 ])
 def test_bad_mode_and_fault_names_and_frames_are_refused(tmp_path, old, new, message):
@@ -279,7 +279,7 @@ def fixture_result() -> SimpleNamespace:
     proof = SimpleNamespace(state_headroom_bits=(11.07, 10.07), acc_headroom_bits=26.5)
     quantized = SimpleNamespace(tables=tables, proof=proof, realization="modal")
     return SimpleNamespace(vehicle=vehicle, protocol=proto, quantized=quantized,
-                           firmware_controller="c1", promise_N=1.25)
+                           firmware_controller="c1", promise_N=1.25, schedule=None)
 
 
 def test_emitter_output_is_byte_for_byte_the_committed_golden():
