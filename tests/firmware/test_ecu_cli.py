@@ -25,7 +25,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
 def test_help_exits_zero_and_documents_every_option():
     result = run("--help")
     assert result.returncode == 0
-    for option in ("--iface", "--mode", "--timeout-ms", "triggered", "periodic"):
+    for option in ("--iface", "--mode", "--timeout-ms", "--tables", "triggered", "periodic"):
         assert option in result.stdout
 
 
@@ -42,6 +42,7 @@ def test_help_exits_zero_and_documents_every_option():
         (("--iface", "vcan0", "--timeout-ms=-5"), "--timeout-ms"),
         (("--iface", "vcan0", "--timeout-ms", "12ms"), "--timeout-ms"),
         (("--iface", "vcan0", "--timeout-ms", "3600001"), "--timeout-ms"),
+        (("--iface", "vcan0", "--tables", "three"), "--tables"),
         (("--iface", "vcan0", "--verbose"), "--verbose"),
         (("vcan0",), "vcan0"),
     ],

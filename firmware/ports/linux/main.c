@@ -19,6 +19,7 @@
 #include <sys/timerfd.h>
 #include <unistd.h>
 
+#include "controller_schedule.h"
 #include "controller_tables.h"
 #include "ecu.h"
 #include "socketcan.h"
@@ -42,6 +43,7 @@ typedef struct {
     const char *iface;
     ecu_run_mode_t mode;
     uint32_t timeout_ms;
+    bool scheduled;
 } options_t;
 
 static void usage(FILE *out)
@@ -49,6 +51,7 @@ static void usage(FILE *out)
     fprintf(
         out,
         "usage: suspension-ecu --iface IFACE [--mode triggered|periodic] [--timeout-ms N]\n"
+        "                      [--tables one|scheduled]\n"
         "\n"
         "Active-suspension ECU on a SocketCAN interface: receives SensorFrame (0x%03X), sends\n"
         "ForceCmd (0x%03X) and EcuStatus (0x%03X) every %u steps.\n"
@@ -59,13 +62,15 @@ static void usage(FILE *out)
         "                     periodic: one step every %u us with the newest frame\n"
         "  --timeout-ms N     triggered mode: bus silence (ms) that puts the ECU in fail-safe,\n"
         "                     1..%u (default %u)\n"
+        "  --tables TABLES    one (default): the one controller table; scheduled: the %u\n"
+        "                     load-scheduled tables (EcuStatus.ActiveTable names the active one)\n"
         "  --help             this text\n"
         "\n"
         "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at\n"
         "start, or removed while running (down while running: fail-safe until it is up).\n",
         SUSPENSION_SENSOR_FRAME_FRAME_ID, SUSPENSION_FORCE_CMD_FRAME_ID,
         SUSPENSION_ECU_STATUS_FRAME_ID, ECU_STATUS_PERIOD, (unsigned)CTRL_SAMPLE_PERIOD_US,
-        MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS);
+        MAX_TIMEOUT_MS, DEFAULT_TIMEOUT_MS, (unsigned)SCHED_TABLE_COUNT);
 }
 
 /* The format attribute lets the compiler check every call's arguments against its format. */
@@ -88,6 +93,7 @@ static int parse_args(int argc, char **argv, options_t *opt)
     opt->iface = NULL;
     opt->mode = ECU_TRIGGERED;
     opt->timeout_ms = DEFAULT_TIMEOUT_MS;
+    opt->scheduled = false;
     for (int i = 1; i < argc; ++i) {
         const char *arg = argv[i];
         if (strcmp(arg, "--help") == 0 || strcmp(arg, "-h") == 0) {
@@ -105,7 +111,7 @@ static int parse_args(int argc, char **argv, options_t *opt)
             value = eq + 1;
         }
         const bool known = strcmp(name, "--iface") == 0 || strcmp(name, "--mode") == 0 ||
-                           strcmp(name, "--timeout-ms") == 0;
+                           strcmp(name, "--timeout-ms") == 0 || strcmp(name, "--tables") == 0;
         if (!known) {
             return usage_error("unknown argument: %s", arg);
         }
@@ -128,6 +134,11 @@ static int parse_args(int argc, char **argv, options_t *opt)
             } else {
                 return usage_error("--mode: must be triggered or periodic, got '%s'", value);
             }
+        } else if (strcmp(name, "--tables") == 0) {
+            if (strcmp(value, "one") != 0 && strcmp(value, "scheduled") != 0) {
+                return usage_error("--tables: must be one or scheduled, got '%s'", value);
+            }
+            opt->scheduled = strcmp(value, "scheduled") == 0;
         } else {
             char *end = NULL;
             errno = 0;
@@ -244,7 +255,8 @@ int main(int argc, char **argv)
     }
     static ecu_t ecu;
     const ecu_config_t config = {opt.mode, CTRL_SAMPLE_PERIOD_US, opt.timeout_ms * 1000u};
-    if (!ecu_init(&ecu, &ctrl_tables, &config)) {
+    if (!ecu_init(&ecu, &ctrl_tables, &config) ||
+        (opt.scheduled && !ecu_use_schedule(&ecu, &ctrl_schedule))) {
         fputs("suspension-ecu: the generated controller tables are invalid (regenerate them)\n",
               stderr);
         return 1;
