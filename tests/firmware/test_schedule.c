@@ -158,7 +158,7 @@ static void test_crossfade_within_the_limit(void)
     for (int k = 1; k < 10; ++k) {
         const int32_t u = sched_step(&s, &t, y);
         CHECK(u >= -FMAX && u <= FMAX);
-        CHECK(u - previous <= (2 * FMAX + 2) / 3); /* the ramp: a third of the gap per period */
+        CHECK(u - previous <= 2 * FMAX / 3 + 1); /* a third of the gap per period, rounded */
         CHECK(u >= previous);
         previous = u;
     }
