@@ -83,9 +83,9 @@ def main(argv: list[str] | None = None) -> int:
             comp = result.schedule.comparison
             path = golden.write_csv(args.golden / f"{comp.name}.csv", comp)
             if say:
-                print(f"{path}: {len(comp.inputs)} steps, tables {sorted(set(comp.active.tolist()))}, "
-                      f"max |fixed - float| {comp.max_error_N:.4f} N (bound "
-                      f"{result.schedule.promise_N:.4f} N)")
+                tables = sorted(set(comp.active.tolist()))
+                print(f"{path}: {len(comp.inputs)} steps, tables {tables}, max |fixed - float| "
+                      f"{comp.max_error_N:.4f} N (bound {result.schedule.promise_N:.4f} N)")
     if args.reports_only:
         return 0
     if args.check:
