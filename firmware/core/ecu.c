@@ -62,6 +62,13 @@ static void resync_on_failsafe_entry(ecu_t *ecu, sup_mode_t before)
     }
 }
 
+static void count_step_in_gap(ecu_t *ecu)
+{
+    if (ecu->steps_in_gap < UINT8_MAX) {
+        ++ecu->steps_in_gap;
+    }
+}
+
 /* E2E check, decode and supervision of one SensorFrame; true when its sample was accepted (it is
  * then in y_held). */
 static bool take_sensor_frame(ecu_t *ecu, const hal_can_frame_t *frame)
@@ -77,18 +84,17 @@ static bool take_sensor_frame(ecu_t *ecu, const hal_can_frame_t *frame)
         in_range = suspension_sensor_frame_susp_defl_is_in_range(msg.susp_defl) &&
                    suspension_sensor_frame_body_acc_is_in_range(msg.body_acc);
     }
-    /* Triggered mode: counter slots in the gap that arrived with a wrong CRC were steps already
-     * (rejected); only the rest never arrived. Periodic mode counts the empty periods instead. */
+    /* Triggered mode: counter slots in the gap that arrived with a wrong CRC, or that the ECU's
+     * own silent periods stood in for, were steps already; only the rest never arrived. Periodic
+     * mode counts the empty periods instead. */
     if (status == E2E_OK_SOME_LOST && ecu->config.run_mode == ECU_TRIGGERED &&
-        ecu->rx.lost > ecu->crc_errors_in_gap) {
-        sup_on_lost(&ecu->sup, (uint8_t)(ecu->rx.lost - ecu->crc_errors_in_gap));
+        ecu->rx.lost > ecu->steps_in_gap) {
+        sup_on_lost(&ecu->sup, (uint8_t)(ecu->rx.lost - ecu->steps_in_gap));
     }
     if (status == E2E_WRONG_CRC) {
-        if (ecu->crc_errors_in_gap < UINT8_MAX) {
-            ++ecu->crc_errors_in_gap;
-        }
+        count_step_in_gap(ecu);
     } else {
-        ecu->crc_errors_in_gap = 0; /* the receiver's reference counter moved */
+        ecu->steps_in_gap = 0; /* the receiver's reference counter moved */
     }
     const bool accepted = sup_on_frame(&ecu->sup, status, in_range);
     if (accepted) {
@@ -166,10 +172,12 @@ bool ecu_init(ecu_t *ecu, const ctrl_tables_t *tables, const ecu_config_t *confi
     }
     ecu->force_raw = 0;
     ecu->echo_counter = 0;
-    ecu->crc_errors_in_gap = 0;
+    ecu->steps_in_gap = 0;
     ecu->steps_to_status = ECU_STATUS_PERIOD;
     ecu->last_frame_us = hal_time_us();
     ecu->last_tick_us = ecu->last_frame_us;
+    ecu->silent_due_us = ecu->last_frame_us;
+    ecu->silent = false;
     ecu->ticked = false;
     ecu->steps = 0;
     ecu->tx_failures = 0;
@@ -182,6 +190,7 @@ void ecu_on_frame(ecu_t *ecu, const hal_can_frame_t *frame)
         return;
     }
     ecu->last_frame_us = hal_time_us();
+    ecu->silent = false;
     const bool accepted = take_sensor_frame(ecu, frame);
     run_period(ecu, accepted ? SUP_PERIOD_NEW_SAMPLE : SUP_PERIOD_REJECTED);
 }
@@ -218,18 +227,64 @@ void ecu_on_tick(ecu_t *ecu)
     check_duration(ecu, start_us);
 }
 
+/* The watchdog has work: triggered mode, after the first frame (INIT has nothing to supervise
+ * and sends nothing until then). */
+static bool watching(const ecu_t *ecu)
+{
+    return ecu->tables != NULL && ecu->config.run_mode == ECU_TRIGGERED &&
+           ecu->sup.mode != SUP_INIT;
+}
+
+/* now at or after due, on the wrapping microsecond clock (due at most 2^31 us away) */
+static bool reached(uint32_t now, uint32_t due)
+{
+    return now - due < 0x80000000u;
+}
+
 void ecu_on_idle(ecu_t *ecu)
 {
-    if (ecu->tables == NULL || ecu->config.run_mode != ECU_TRIGGERED) {
+    if (!watching(ecu)) {
         return;
     }
-    if (hal_time_us() - ecu->last_frame_us <= ecu->config.silence_timeout_us) {
+    const uint32_t now = hal_time_us();
+    if (!ecu->silent) {
+        if (now - ecu->last_frame_us <= ecu->config.silence_timeout_us) {
+            return;
+        }
+        const sup_mode_t before = ecu->sup.mode;
+        sup_on_silence(&ecu->sup);
+        if (ecu->sup.mode != before) {
+            resync_on_failsafe_entry(ecu, before);
+            send_status(ecu); /* say why at once, before the first own period's ForceCmd */
+        }
+        ecu->silent = true;
+        ecu->silent_due_us = now;
+    }
+    if (!reached(now, ecu->silent_due_us)) {
         return;
     }
-    const sup_mode_t before = ecu->sup.mode;
-    sup_on_silence(&ecu->sup);
-    if (ecu->sup.mode != before) {
-        resync_on_failsafe_entry(ecu, before);
-        send_status(ecu); /* say why at once; the force stays until the next frame (lock-step) */
+    /* A period without a frame, as a periodic tick without one: E2E NO_NEW_DATA, then the
+     * supervisor's decision (FAILSAFE ramps) and the ForceCmd. */
+    (void)e2e_check_no_data(&ecu->rx);
+    count_step_in_gap(ecu);
+    run_period(ecu, SUP_PERIOD_NO_FRAME);
+    ecu->silent_due_us += ecu->config.period_us;
+    if (reached(now, ecu->silent_due_us) && now - ecu->silent_due_us > ECU_FAILSAFE_RAMP_US) {
+        ecu->silent_due_us = now + ecu->config.period_us; /* far behind: skip, do not burst */
     }
+}
+
+uint32_t ecu_idle_due_us(const ecu_t *ecu)
+{
+    if (!watching(ecu)) {
+        return UINT32_MAX;
+    }
+    const uint32_t now = hal_time_us();
+    if (!ecu->silent) {
+        const uint32_t quiet = now - ecu->last_frame_us;
+        return (quiet > ecu->config.silence_timeout_us)
+                   ? 0u
+                   : ecu->config.silence_timeout_us - quiet + 1u;
+    }
+    return reached(now, ecu->silent_due_us) ? 0u : ecu->silent_due_us - now;
 }

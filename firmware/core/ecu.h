@@ -1,6 +1,8 @@
 /* The ECU application: one control step per sensor frame (triggered) or per tick (periodic):
  * decode and check the sensor frame -> supervisor -> controller step (fixed point, saturating)
  * -> clamp to +-Fmax -> encode and send ForceCmd; EcuStatus every ECU_STATUS_PERIOD steps.
+ * Triggered mode during bus silence: once no SensorFrame came for silence_timeout_us the ECU runs
+ * the control periods itself, one per period_us (FAILSAFE, ramp, ForceCmd), until frames return.
  * No dynamic memory, no floating point; the caller owns the ecu_t (static storage). */
 #ifndef ECU_H
 #define ECU_H
@@ -38,10 +40,13 @@ typedef struct {
     int32_t force_raw;              /* last commanded force (0.1 N), |force_raw| <= Fmax */
     int32_t ramp_step_raw;          /* fail-safe decrement per period */
     uint8_t echo_counter;           /* alive counter of the sensor frame being answered */
-    uint8_t crc_errors_in_gap;      /* wrong-CRC frames since the receiver's reference counter */
+    uint8_t steps_in_gap;           /* wrong-CRC frames and own silent periods since the receiver's
+                             reference counter moved */
     uint8_t steps_to_status;
     uint32_t last_frame_us; /* time of the last sensor frame (watchdog) */
     uint32_t last_tick_us;
+    uint32_t silent_due_us; /* triggered mode, silent: when the next own period is due */
+    bool silent;            /* triggered mode: the watchdog tripped and no frame came since */
     bool ticked;
     uint32_t steps;       /* control steps run, saturating */
     uint32_t tx_failures; /* frames hal_can_send() refused, saturating */
@@ -59,7 +64,16 @@ void ecu_on_frame(ecu_t *ecu, const hal_can_frame_t *frame);
  * newest accepted sample. */
 void ecu_on_tick(ecu_t *ecu);
 
-/* Whenever the port is idle (triggered mode): the bus-silence watchdog. */
+/* Triggered mode, whenever the port is idle and at the latest when ecu_idle_due_us() says: the
+ * bus-silence watchdog. No SensorFrame for more than silence_timeout_us (after the first one):
+ * FAILSAFE (sensor timeout) with an EcuStatus at once, and from then on one control period per
+ * period_us run by this call (ramp, ForceCmd, EcuStatus every ECU_STATUS_PERIOD) until a frame
+ * comes. A late call runs one due period; periods more than the ramp's length late are skipped. */
 void ecu_on_idle(ecu_t *ecu);
+
+/* Triggered mode: microseconds from now until ecu_on_idle() has work (0: now), or UINT32_MAX
+ * when it has none until a frame arrives (before the first frame, or another run mode). The
+ * port arms its timer with this after every call into the core. */
+uint32_t ecu_idle_due_us(const ecu_t *ecu);
 
 #endif

@@ -200,25 +200,117 @@ static void test_corrupted_frames_are_not_counted_as_lost(void)
     CHECK_EQ(ecu.sup.cause, SUP_FAULT_SENSOR_TIMEOUT);
 }
 
-static void test_silence_watchdog(void)
+/* The ForceCmds and EcuStatus frames sent since the last mock_tx_clear(). */
+static void sent_frames(force_cmd_t *forces, size_t *n_forces, ecu_status_t *status,
+                        size_t *n_status)
+{
+    *n_forces = 0;
+    *n_status = 0;
+    for (size_t i = 0; i < mock_tx_count(); ++i) {
+        force_cmd_t cmd;
+        if (decode_force(mock_tx(i), &cmd)) {
+            CHECK(cmd.crc_ok);
+            forces[(*n_forces)++] = cmd;
+        } else {
+            CHECK(decode_status(mock_tx(i), status));
+            CHECK(status->crc_ok);
+            ++*n_status;
+        }
+    }
+}
+
+/* Triggered mode: bus silence longer than the timeout puts the ECU in FAILSAFE with an EcuStatus
+ * at once, and it then runs the periods itself: one ramped ForceCmd per period (echoing the last
+ * frame), zero within 20 ms; nothing at all before the timeout, however often the port asks. */
+static void test_silence_ramps_on_the_ecus_own_timer(void)
 {
     start(&integrator, ECU_TRIGGERED);
-    (void)step(0, 100, 0);
+    uint8_t counter = 0;
+    for (; counter < 6u; ++counter) {
+        (void)step(counter, 7000, 0);
+    }
+    CHECK_EQ(step(counter, 7000, 0).force, FMAX);
     mock_tx_clear();
-    mock_advance(TIMEOUT_US);
+    CHECK_EQ(ecu_idle_due_us(&ecu), TIMEOUT_US + 1u);
+    for (uint32_t t = 997u; t < TIMEOUT_US; t += 997u) { /* a lock-step pause: no output */
+        mock_advance(997u);
+        ecu_on_idle(&ecu);
+    }
+    mock_set_time(TIMEOUT_US);
     ecu_on_idle(&ecu);
     CHECK_EQ(mock_tx_count(), 0u);
+    CHECK_EQ(ecu_idle_due_us(&ecu), 1u);
     mock_advance(1);
     ecu_on_idle(&ecu);
+    force_cmd_t forces[64];
+    size_t n_forces = 0;
+    size_t n_status = 0;
     ecu_status_t status;
-    CHECK(last_status(&status));
-    CHECK_EQ(mock_tx_count(), 1u); /* status only: lock-step time stands still */
+    sent_frames(forces, &n_forces, &status, &n_status);
+    CHECK_EQ(n_status, 1u); /* at once, before the first ramped ForceCmd */
+    CHECK(decode_status(mock_tx(0), &status));
     CHECK_EQ(status.mode, SUP_FAILSAFE);
     CHECK_EQ(status.flags & SUP_FAULT_SENSOR_TIMEOUT, SUP_FAULT_SENSOR_TIMEOUT);
+    CHECK_EQ(n_forces, 1u);
+    CHECK_EQ(forces[0].force, FMAX - FMAX / 20);
+    CHECK_EQ(forces[0].echo, counter);
+    CHECK_EQ(ecu_idle_due_us(&ecu), PERIOD_US);
+    /* once per period, however often the port calls: ramp to 0 within 20 periods, then 0 */
+    unsigned periods = 1;
+    int32_t previous = forces[0].force;
+    mock_tx_clear();
+    for (unsigned call = 0; call < 4u * 30u; ++call) {
+        mock_advance(PERIOD_US / 4u);
+        ecu_on_idle(&ecu);
+    }
+    sent_frames(forces, &n_forces, &status, &n_status);
+    CHECK_EQ(n_forces, 30u);
+    CHECK_EQ(n_status, 3u);
+    CHECK_EQ(status.mode, SUP_FAILSAFE);
+    for (size_t i = 0; i < n_forces; ++i) {
+        CHECK(forces[i].force >= 0 && forces[i].force <= previous);
+        CHECK_EQ(forces[i].echo, counter);
+        periods += (previous != 0) ? 1u : 0u;
+        previous = forces[i].force;
+    }
+    CHECK_EQ(previous, 0);
+    CHECK(periods * PERIOD_US <= ECU_FAILSAFE_RAMP_US);
+    CHECK_EQ(ecu.sup.missed, 31u); /* every own period is a period without a frame */
+    testing_note("silence: FAILSAFE status at the timeout, force from Fmax to 0 in %u periods",
+                 periods);
+    /* frames again: the receiver re-synchronised (INITIAL), RECOVERY, no more own periods */
+    (void)step((uint8_t)((counter + 9u) % 15u), 7000, 0);
+    CHECK_EQ(ecu.sup.mode, SUP_RECOVERY);
+    CHECK_EQ(ecu.sup.missed, 31u); /* INITIAL: no counter gap to count */
+    mock_tx_clear();
+    mock_advance(PERIOD_US * 5u);
     ecu_on_idle(&ecu);
-    CHECK_EQ(mock_tx_count(), 1u);        /* reported once */
-    CHECK_EQ(step(9, 100, 0).force, 0);   /* ramps from 200 by Fmax / 20 per period */
-    CHECK_EQ(ecu.sup.mode, SUP_RECOVERY); /* the receiver re-synchronised: INITIAL */
+    CHECK_EQ(mock_tx_count(), 0u);
+}
+
+/* A port that calls late runs one period per call (the ramp's steps are not bunched), and one
+ * more than the ramp's length behind skips to now; before the first frame (INIT) and in
+ * periodic mode the watchdog has nothing to do. */
+static void test_silence_timer_edges(void)
+{
+    start(&integrator, ECU_TRIGGERED);
+    CHECK_EQ(ecu_idle_due_us(&ecu), UINT32_MAX);
+    mock_advance(10u * TIMEOUT_US);
+    ecu_on_idle(&ecu);
+    CHECK_EQ(mock_tx_count(), 0u); /* INIT: silent until the first frame */
+    (void)step(0, 7000, 0);
+    mock_advance(TIMEOUT_US + 1u);
+    ecu_on_idle(&ecu); /* FAILSAFE: status and the first own period */
+    mock_advance(5u * PERIOD_US);
+    mock_tx_clear();
+    ecu_on_idle(&ecu);
+    CHECK_EQ(mock_tx_count(), 1u);       /* one period per call ... */
+    CHECK_EQ(ecu_idle_due_us(&ecu), 0u); /* ... and the next ones are due at once */
+    mock_advance(30u * PERIOD_US);
+    ecu_on_idle(&ecu);
+    CHECK_EQ(ecu_idle_due_us(&ecu), PERIOD_US); /* far behind: skipped to now */
+    start(&integrator, ECU_PERIODIC);
+    CHECK_EQ(ecu_idle_due_us(&ecu), UINT32_MAX);
 }
 
 static void test_periodic_mode(void)
@@ -394,7 +486,8 @@ void run_ecu_tests(void)
     RUN(test_recovery_resets_the_controller);
     RUN(test_crc_error_is_answered_with_held_sample);
     RUN(test_corrupted_frames_are_not_counted_as_lost);
-    RUN(test_silence_watchdog);
+    RUN(test_silence_ramps_on_the_ecus_own_timer);
+    RUN(test_silence_timer_edges);
     RUN(test_periodic_mode);
     RUN(test_slow_step_is_an_overrun_in_periodic_mode_only);
     RUN(test_refused_sends_are_counted);

@@ -28,7 +28,6 @@
 #define EXIT_INTERFACE     3
 #define DEFAULT_TIMEOUT_MS 2000u
 #define MAX_TIMEOUT_MS     3600000u
-#define IDLE_POLL_MS       5 /* watchdog resolution in triggered mode */
 
 static volatile sig_atomic_t stop_requested;
 
@@ -58,7 +57,9 @@ static void usage(FILE *out)
         "                     answered at once (the bench's lock-step);\n"
         "                     periodic: one step every %u us with the newest frame\n"
         "  --timeout-ms N     triggered mode: bus silence (ms) that puts the ECU in fail-safe,\n"
-        "                     1..%u (default %u)\n"
+        "                     1..%u (default %u); it then ramps the force to 0 on its own\n"
+        "                     timer, one ForceCmd per period, until frames return (a lock-step\n"
+        "                     bench gives a timeout above its longest pause)\n"
         "  --help             this text\n"
         "\n"
         "Exit status: 0 on SIGINT/SIGTERM, 2 bad arguments, 3 interface missing or down at\n"
@@ -178,25 +179,58 @@ static bool socket_failed(int fd, const struct pollfd *p)
     return err != 0;
 }
 
+/* Arm the one-shot timer for the core's next watchdog deadline (none: disarmed). CLOCK_MONOTONIC,
+ * the clock of hal_time_us(), so the deadline neither drifts nor jumps with the wall clock. */
+static bool arm_watchdog(int timer, const ecu_t *ecu)
+{
+    const uint32_t due_us = ecu_idle_due_us(ecu);
+    struct itimerspec spec;
+    memset(&spec, 0, sizeof spec);
+    if (due_us != UINT32_MAX) {
+        /* 0 would disarm: a deadline already reached fires after 1 ns */
+        spec.it_value.tv_sec = (time_t)(due_us / 1000000u);
+        spec.it_value.tv_nsec = (long)(due_us % 1000000u) * 1000L + (due_us == 0u ? 1L : 0L);
+    }
+    return timerfd_settime(timer, 0, &spec, NULL) == 0;
+}
+
+/* One step per received SensorFrame; between frames a timer at the core's watchdog deadline runs
+ * its silence supervision (FAILSAFE and one ramp period per T while the bus is silent). */
 static int run_triggered(ecu_t *ecu, int can_fd)
 {
-    struct pollfd p = {can_fd, POLLIN, 0};
-    while (!stop_requested) {
-        const int n = poll(&p, 1, IDLE_POLL_MS);
+    const int timer = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK);
+    if (timer < 0) {
+        perror("suspension-ecu: timerfd");
+        return EXIT_INTERFACE;
+    }
+    struct pollfd p[2] = {{can_fd, POLLIN, 0}, {timer, POLLIN, 0}};
+    int status = 0;
+    while (!stop_requested && status == 0) {
+        if (!arm_watchdog(timer, ecu)) {
+            perror("suspension-ecu: timerfd_settime");
+            status = EXIT_INTERFACE;
+            break;
+        }
+        const int n = poll(p, 2, -1);
         if (n < 0 && errno != EINTR) {
             perror("suspension-ecu: poll");
-            return EXIT_INTERFACE;
+            status = EXIT_INTERFACE;
+        } else if (n > 0 && socket_failed(can_fd, &p[0])) {
+            status = EXIT_INTERFACE;
+        } else {
+            uint64_t expirations = 0;
+            if ((p[1].revents & POLLIN) != 0 && read(timer, &expirations, sizeof expirations) < 0) {
+                expirations = 0; /* EAGAIN: re-armed in between; the core reads the clock anyway */
+            }
+            hal_can_frame_t frame;
+            while (hal_can_receive(&frame)) {
+                ecu_on_frame(ecu, &frame);
+            }
+            ecu_on_idle(ecu);
         }
-        if (n > 0 && socket_failed(can_fd, &p)) {
-            return EXIT_INTERFACE;
-        }
-        hal_can_frame_t frame;
-        while (hal_can_receive(&frame)) {
-            ecu_on_frame(ecu, &frame);
-        }
-        ecu_on_idle(ecu);
     }
-    return 0;
+    close(timer);
+    return status;
 }
 
 static int run_periodic(ecu_t *ecu, int can_fd)

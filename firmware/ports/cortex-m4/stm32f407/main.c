@@ -35,11 +35,12 @@
       QUANTA_FIT(23) || QUANTA_FIT(24) || QUANTA_FIT(25))
 #error "ECU_CAN_BITRATE (make M4_CAN_BITRATE): no bit timing of 8..25 quanta fits 42 MHz APB1"
 #endif
-/* Triggered mode: bus silence that trips the core's watchdog. On a real bus the bench sends every
- * period, so five missing frames mean it is gone (the Linux port's 2 s default allows for a
- * lock-step bench that pauses). */
+/* Triggered mode: bus silence that trips the core's watchdog. On a real bus the sender sends every
+ * period, so 3 missing frames are the supervisor's 3 periods without a sample (SUP_MISSING_LIMIT);
+ * SysTick wakes the loop every period, so ecu_on_idle() then ramps the force on its own, one
+ * period per tick (the Linux port's 2 s default allows for a lock-step bench that pauses). */
 #ifndef ECU_SILENCE_TIMEOUT_US
-#define ECU_SILENCE_TIMEOUT_US (5u * CTRL_SAMPLE_PERIOD_US)
+#define ECU_SILENCE_TIMEOUT_US (SUP_MISSING_LIMIT * CTRL_SAMPLE_PERIOD_US)
 #endif
 
 static ecu_t ecu;
