@@ -8,7 +8,8 @@ Every frame goes through :class:`hil.can.faults.Injector`; the answers are judge
 
 Time: the bench steps in lock-step (the plant advances one period per exchange), so "periods"
 are control periods of the car; the ECU's silence watchdog runs on the wall clock, so the silent
-kinds also hold the bus quiet for at least 1.5 watchdog timeouts of wall time.
+kinds also hold the bus quiet for the watchdog timeout plus ``SILENCE_AFTER_S`` of wall time, in
+which the ECU ramps on its own timer; the bench applies those ForceCmds as they come.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import os
 import signal
 import subprocess
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import can
@@ -29,7 +31,7 @@ from codegen.inputs.vehicle import Vehicle
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.faults import KINDS, Delivered, FaultKind, Frame, Injector, Record, judge
 from hil.can.interface import BusError
-from hil.can.link import LOCKSTEP_ECU_TIMEOUT_MS, FirmwareLink, open_bus
+from hil.can.link import LOCKSTEP_ECU_TIMEOUT_MS, DeferredLog, FirmwareLink, open_bus
 from hil.sim import scenarios
 from hil.sim.plant import QuarterCar
 from hil.sim.sensors import SensorSet
@@ -42,6 +44,7 @@ TAIL = 30            # periods after the expected return to ACTIVE (three EcuSta
 # bench in a busy emulated VM (up to 1 s seen on a loaded host). The other kinds keep the
 # lock-step default (a pause is no fault).
 WATCHDOG_MS = 3000
+SILENCE_AFTER_S = 0.5  # wall silence beyond the watchdog: the ramp (20 ms) and its zeros after
 ANSWER_TIMEOUT_S = 5.0  # a loaded emulated VM answers late, not never
 DEAD_WAIT_S = 0.02   # answer wait while no ECU process exists
 SCENARIO = "class-b-30"
@@ -70,7 +73,8 @@ class _Bench:
         self.iface, self.binary, self.ecu_log = iface, binary, ecu_log
         self.watchdog_ms = watchdog_ms
         db = load_database()
-        self.link = FirmwareLink(open_bus(iface, db), iface, can.Logger(str(log_path)), db=db)
+        self.link = FirmwareLink(open_bus(iface, db), iface, DeferredLog(can.Logger(str(log_path))),
+                                 db=db)
         # Another node: sends only, receives nothing (a filter no frame matches).
         self.second = can.Bus(interface="socketcan", channel=iface, receive_own_messages=False,
                               can_filters=[{"can_id": 0x7FF, "can_mask": 0x7FF,
@@ -111,13 +115,14 @@ class _Bench:
         self.link.log_writer.on_message_received(msg)
         return msg.timestamp
 
-    def answers(self, expected: int, timeout_s: float) -> tuple[list, int]:
-        """Accepted ForceCmd replies until ``expected`` ForceCmd frames arrived or time is up,
-        and the number the bench's E2E check refused."""
+    def answers(self, expected: int, timeout_s: float, sent_at: float) -> tuple[list, int, list]:
+        """Accepted ForceCmd replies until ``expected`` ForceCmd frames arrived after ``sent_at``
+        (wall clock) or time is up, the number the bench's E2E check refused, and the accepted
+        ForceCmds received before ``sent_at``: the ECU's own periods in a silence just ended."""
         base = self.link.counts["received"]
         deadline = time.monotonic() + timeout_s
-        replies = []
-        while self.link.counts["received"] - base < expected:
+        replies, early = [], []
+        while self.link.counts["received"] - base - len(early) < expected:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 break
@@ -125,8 +130,8 @@ class _Bench:
             # last one it would sit out the whole timeout.
             reply = self.link.receive(min(remaining, 0.05))
             if reply is not None:
-                replies.append(reply)
-        return replies, self.link.counts["received"] - base - len(replies)
+                (early if reply.timestamp < sent_at else replies).append(reply)
+        return replies, self.link.counts["received"] - base - len(replies) - len(early), early
 
     def ip_link(self, state: str) -> None:
         done = subprocess.run(["ip", "link", "set", state, self.iface], capture_output=True,
@@ -167,20 +172,32 @@ def _match(sent: list[Delivered], replies: list) -> None:
                 break
 
 
-def _wait_silently(bench: _Bench, record: Record, seconds: float, since: float) -> None:
+def _own(period: int, reply, since: float) -> Delivered:
+    """A ForceCmd of the ECU's own period in a silence that began with a frame sent at ``since``."""
+    return Delivered(period, None, answer=reply.force_raw, at_s=reply.timestamp - since)
+
+
+def _wait_silently(bench: _Bench, record: Record, period: int, seconds: float,
+                   since: float) -> list:
     """Listen without sending for ``seconds``; note when a FAILSAFE EcuStatus arrived (kernel
-    receive time) after the last frame sent at ``since`` (wall clock)."""
+    receive time) after the last frame sent at ``since`` (wall clock), and return the ForceCmds
+    of the ECU's own periods that came."""
     end = time.monotonic() + seconds
+    replies = []
     while (left := end - time.monotonic()) > 0:
         seen = bench.link.last_status
         try:
-            bench.link.receive(min(left, 0.05))
+            reply = bench.link.receive(min(left, 0.05))
+            if reply is not None:
+                replies.append(reply)
         except BusError:  # the interface is down: our socket reports it; keep listening
             time.sleep(min(left, 0.005))
         status = bench.link.last_status
         if status is not seen and status is not None and status.mode == "FAILSAFE" \
                 and record.silence_detect_s is None:
             record.silence_detect_s = bench.link.last_status_at - since
+    record.delivered += [_own(period, r, since) for r in replies]
+    return replies
 
 
 def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir: Path, *,
@@ -197,7 +214,8 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
                    WATCHDOG_MS if kind.watchdog else LOCKSTEP_ECU_TIMEOUT_MS)
     inj = Injector(kind, bench.link.sender, seed=seed)
     u, restart, last_send = 0.0, False, time.time()
-    silent_s = 1.5 * WATCHDOG_MS / 1000 / kind.span if kind.watchdog else 0.0
+    silent_s = (WATCHDOG_MS / 1000 + SILENCE_AFTER_S) / kind.span if kind.watchdog else 0.0
+    silence_from = None  # the send time of the last frame before a silence
     k = 0
     try:
         bench.start_ecu()
@@ -209,6 +227,7 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
             if action == "kill":
                 bench.kill_ecu()
             elif action == "start":
+                record.restart_rx = replace(bench.link.force_rx)  # the actuator's check now
                 bench.start_ecu()
                 restart = True
             elif action == "down":
@@ -216,25 +235,35 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
             elif action == "up":
                 bench.ip_link("up")
                 bench.drain_errors()
+                if not any(d.frame is None for d in record.delivered):
+                    record.delivered.append(Delivered(k, None))  # own periods, unseen
             defl_raw, defl = sensors.deflection.read(float(plant.x[0]), float(noise[k, 0]))
             acc_raw, acc = sensors.acceleration.read(plant.body_acc(u), float(noise[k, 1]))
             frames = inj.frames(k, bench.link.encode_sensor(defl, acc), (defl_raw, acc_raw))
-            sent = []
+            sent, first_send = [], None
             for frame in frames:
                 last_send = bench.send(frame)
+                first_send = last_send if first_send is None else first_send
                 if frame.answered:
                     sent.append(Delivered(k, frame, restart=restart))
                     restart = False
+            if silent_s and frames and silence_from is not None and record.silence_s is None:
+                record.silence_s = first_send - silence_from
             dead = (kind.dead is not None and inj.onset is not None
                     and inj.onset + kind.dead[0] <= k < inj.onset + kind.dead[1]
                     or bench.ecu is not None and not bench.ecu.running())
-            replies, refused = bench.answers(len(sent), DEAD_WAIT_S if dead
-                                             else ANSWER_TIMEOUT_S)
+            replies, refused, early = bench.answers(
+                len(sent), DEAD_WAIT_S if dead else ANSWER_TIMEOUT_S,
+                first_send if first_send is not None else time.time())
+            if silence_from is None:  # no silence yet: a late answer is an answer
+                replies, early = early + replies, []
             record.refused += refused
             _match(sent, replies)
-            record.delivered += sent
+            record.delivered += [_own(k, r, silence_from) for r in early] + sent
             if silent_s and not frames:
-                _wait_silently(bench, record, silent_s, last_send)
+                silence_from = last_send if silence_from is None else silence_from
+                own = _wait_silently(bench, record, k, silent_s, silence_from)
+                replies = replies + own
             if replies:
                 u = replies[-1].force_N  # the actuator applies the newest accepted command
             status = bench.link.last_status

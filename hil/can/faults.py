@@ -15,6 +15,10 @@ receiver twin (:mod:`hil.can.e2e`). Every ForceCmd must be one of
 * ``u = toward_zero(u_prev, ceil(Fmax / n))``, ``n = floor(20 ms / T)``: the fail-safe ramp;
 * after the ramp, ``u = ctrl_reset(y)``: ACTIVE again with the controller state reset.
 
+In bus silence the ECU runs the periods on its own timer once its watchdog trips: those
+ForceCmds answer no frame and must be the ramp (or, with the interface down, cannot be seen:
+the first answer after it must then be the ramp's end, 0).
+
 Anything else is a violation; a ForceCmd computed from a frame the injector marked as not to be
 used (corrupted, replayed, late, another node's) is one of those: it "changed the force as if good".
 """
@@ -25,7 +29,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from hil.can.e2e import E2EReceiver, E2ESender
+from hil.can.e2e import COUNTER_MODULUS, MAX_COUNTER, E2EReceiver, E2ESender, protect
 
 SENSOR_ID = 0x100
 SECOND_NODE_DATA_ID = 0x101  # the masquerading node protects its frames for its own data ID
@@ -34,7 +38,6 @@ FLOOD_PER_PERIOD = 10
 RAMP_TIME_S = 0.020
 RECOVERY_PERIODS = 50
 MAX_DETECTION_PERIODS = 3
-WATCHDOG_POLL_S = 0.005  # the Linux ECU checks its watchdog every 5 ms in triggered mode
 OVERRUN_FLAG = "loop_overrun"  # the ECU's own step time on a shared emulated CPU, not a fault
 
 
@@ -252,14 +255,15 @@ KINDS: dict[str, FaultKind] = {k.name: k for k in (
               "periods from a second node", "ignored: no effect (vcan has no arbitration)",
               _flood, span=50),
     FaultKind("stall", f"no frame for {SILENT} periods (and > the watchdog)",
-              "watchdog: FAILSAFE (sensor timeout) and an EcuStatus at once; ramp on the "
-              "next frames; ACTIVE after 50 good periods",
-              _drop, span=SILENT, watchdog=True, flag="sensor_timeout",
-              not_delivered=SILENT, actions={0: "silence"}),
+              "watchdog: FAILSAFE (sensor timeout) and an EcuStatus at once, then the ramp "
+              "to 0 on the ECU's own timer, one ForceCmd per period; ACTIVE after 50 good "
+              "periods", _drop, span=SILENT, watchdog=True, flag="sensor_timeout",
+              not_delivered=SILENT, missed=None, actions={0: "silence"}),
     FaultKind("iface-down-up", f"interface down for {SILENT} periods (> the watchdog), then up",
-              "ECU keeps running; watchdog FAILSAFE (sensor timeout); recovers after up",
-              _drop, span=SILENT, watchdog=True, flag="sensor_timeout",
-              not_delivered=SILENT, actions={0: "down", SILENT: "up"}),
+              "ECU keeps running; watchdog FAILSAFE (sensor timeout) and the ramp on its own "
+              "timer (unseen: its frames cannot leave), so 0 at the first answer after up; "
+              "recovers after up", _drop, span=SILENT, watchdog=True, flag="sensor_timeout",
+              not_delivered=SILENT, missed=None, actions={0: "down", SILENT: "up"}),
     FaultKind("ecu-restart", f"ECU process killed (SIGKILL), restarted {DEAD} periods later",
               "no ForceCmd while dead (actuator holds); the new ECU starts in INIT and is "
               "ACTIVE on its first frame, controller from x = 0",
@@ -270,6 +274,23 @@ KINDS: dict[str, FaultKind] = {k.name: k for k in (
 
 # --------------------------------------------------------------------------------------------
 # Judgement
+
+
+def restart_refusals(receiver: E2EReceiver | None) -> int | None:
+    """ForceCmds an actuator's ``E2E_P01Check`` in state ``receiver`` refuses from an ECU that
+    restarted its alive counter at 0 (None: no receiver state known).
+
+    Profile 1: a new counter that follows on is OK (or OK_SOME_LOST within MaxDeltaCounter);
+    the same counter is REPEATED, then the next one follows on; any other jump is WRONG_SEQUENCE,
+    which re-bases the counter, and the next SyncCounterInit frames are SYNC: refused too.
+    """
+    if receiver is None:
+        return None
+    twin = replace(receiver)
+    for counter in range(COUNTER_MODULUS + MAX_COUNTER + 2):
+        if twin.check(protect(twin.can_id, bytes(8), counter % COUNTER_MODULUS)).accepted:
+            return counter
+    return None
 
 
 def toward_zero(force: int, step: int) -> int:
@@ -290,12 +311,18 @@ def ramp_step_raw(force_limit_raw: int, period_s: float) -> int:
 @dataclass
 class Delivered:
     """A frame that reached the bus: the period, whether it was after an ECU restart, and the
-    raw force of its ForceCmd (None: no answer, or one the bench's E2E check refused)."""
+    raw force of its ForceCmd (None: no answer, or one the bench's E2E check refused).
+
+    ``frame`` None: a ForceCmd of the ECU's own period in bus silence (``at_s``: its kernel
+    receive time after the last frame sent), or with ``answer`` None too, the own periods the
+    bench could not see (the interface was down).
+    """
 
     period: int
-    frame: Frame
+    frame: Frame | None
     answer: int | None = None
     restart: bool = False
+    at_s: float | None = None
 
 
 @dataclass
@@ -309,6 +336,8 @@ class Record:
     delivered: list[Delivered] = field(default_factory=list)
     statuses: list[tuple[int, dict]] = field(default_factory=list)
     silence_detect_s: float | None = None  # watchdog: last frame -> FAILSAFE EcuStatus (wall)
+    silence_s: float | None = None  # watchdog: last frame before -> first frame after (wall)
+    restart_rx: E2EReceiver | None = None  # the actuator's ForceCmd check when the ECU restarted
     refused: int = 0  # ForceCmd the bench's (the actuator's) E2E check refused
     bench_e2e_errors: int = 0
     ecu_exit: list[int] = field(default_factory=list)
@@ -325,8 +354,42 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
     phase, prev, held = "active", None, None
     out = {"violations": [], "episodes": [], "compared": 0, "restart_at": None,
            "restart_back": None}
+    def ramp_on(n, d):
+        """In the ramp: one more step of it, or (False) not the ramp."""
+        episode = out["episodes"][-1]
+        if prev is None or d.answer != toward_zero(prev, ramp_step):
+            return False
+        if episode["zero"] is None:
+            episode["steps"].append(abs(d.answer - prev))
+            if d.answer == 0:
+                episode["zero"] = n
+        return True
+
+    def open_episode(n, d):
+        out["episodes"].append({"start": n, "zero": n if d.answer == 0 else None, "back": None,
+                                "steps": [abs(d.answer - prev)]})
+
     for n, d in enumerate(record.delivered):
         f = d.frame
+        if f is None:  # the ECU's own period in bus silence: only the ramp may come
+            if d.answer is None:  # unseen (interface down): the ramp ran out in the silence
+                if phase == "active":
+                    phase = "ramp"
+                    twin.reset()
+                    out["episodes"].append({"start": n, "zero": n, "back": None, "steps": [],
+                                            "unseen": True})
+                prev = 0
+                continue
+            out["compared"] += 1
+            if phase == "active" and prev is not None and d.answer == toward_zero(prev, ramp_step):
+                phase = "ramp"
+                twin.reset()
+                open_episode(n, d)
+            elif phase == "active" or not ramp_on(n, d):
+                out["violations"].append(f"period {d.period}: an own ForceCmd in the silence "
+                                         f"is not the ramp (ECU {d.answer}, from {prev})")
+            prev = d.answer
+            continue
         if d.restart:
             controller.reset()
             twin.reset()
@@ -349,8 +412,7 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
             elif prev is not None and d.answer == toward_zero(prev, ramp_step):
                 phase = "ramp"
                 twin.reset()  # the firmware re-synchronises its receiver on entering FAILSAFE
-                out["episodes"].append({"start": n, "zero": n if d.answer == 0 else None,
-                                        "back": None, "steps": [abs(d.answer - prev)]})
+                open_episode(n, d)
             else:
                 what = ("a frame not to be used changed the force as if good" if not f.good
                         else "force differs from the controller")
@@ -364,12 +426,7 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
                 prev = None
                 continue
             out["compared"] += 1
-            if prev is not None and d.answer == toward_zero(prev, ramp_step):
-                if episode["zero"] is None:
-                    episode["steps"].append(abs(d.answer - prev))
-                    if d.answer == 0:
-                        episode["zero"] = n
-            else:
+            if not ramp_on(n, d):
                 controller.reset()
                 predicted = controller.step(*f.y) if fresh else None
                 if d.answer == predicted:
@@ -412,7 +469,10 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     last = record.statuses[-1][1] if record.statuses else None
     modes = [s["mode"] for s in after]
     flags = sorted({f for s in after for f in s["faults"]} - {OVERRUN_FLAG})
-    answered = [d for d in dl if d.frame.answered]
+    answered = [d for d in dl if d.frame is not None and d.frame.answered]
+    own = [d for d in dl if d.frame is None and d.answer is not None]
+    unseen = any(d.frame is None and d.answer is None for d in dl)  # own periods, bus down
+    own_zero = next((d for d in own if d.answer == 0), None)
     lost = sum(1 for d in answered if d.answer is None) - record.refused
     expected_lost = 0
     if kind.dead is not None:
@@ -425,6 +485,10 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                                      else ramp_p - (onset + kind.trip)),
         "silence_to_failsafe_ms": (None if record.silence_detect_s is None
                                    else round(1e3 * record.silence_detect_s, 1)),
+        "silence_to_first_ramp_ms": round(1e3 * own[0].at_s, 1) if own else None,
+        "silence_to_zero_ms": round(1e3 * own_zero.at_s, 1) if own_zero else None,
+        "silence_ms": None if record.silence_s is None else round(1e3 * record.silence_s, 1),
+        "own_period_force_cmds": len(own),
         "force_at_onset_N": round(record.applied[onset - 1], 1) if onset > 0 else 0.0,
         "max_abs_force_N": round(max((abs(f) for f in window), default=0.0), 1),
         "ramp_max_step_N": (round(max(episode["steps"]) * force_scale, 1)
@@ -465,6 +529,9 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
         checks["rejected_as_expected"] = measured["rejected_frames"] == kind.rejected
     if kind.missed is not None:
         checks["missed_as_expected"] = measured["missed_frames"] == kind.missed
+    elif kind.watchdog and own and not unseen:
+        # every own period is one without a frame, and each sent one ForceCmd
+        checks["missed_as_expected"] = measured["missed_frames"] == len(own)
     if kind.failsafe:
         checks["one_failsafe"] = len(late) == 1
         checks["failsafe_flag"] = kind.flag in flags and (
@@ -474,12 +541,22 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                                           <= RAMP_TIME_S + 1e-9)
         checks["recovery_after_50"] = measured["recovery_periods"] == RECOVERY_PERIODS
         if kind.watchdog:
-            # With the interface down the ECU's EcuStatus cannot reach the bus; the ramp on
-            # the first frames after it shows the fail-safe instead.
-            limit = watchdog_s + WATCHDOG_POLL_S + MAX_DETECTION_PERIODS * period_s
-            checks["watchdog_in_time"] = (record.silence_detect_s <= limit
-                                          if record.silence_detect_s is not None
-                                          else "down" in kind.actions.values())
+            # FAILSAFE (its EcuStatus) and the first ramped ForceCmd within 3 periods of the
+            # timeout, 0 within 20 ms more; with the interface down neither can reach the bus,
+            # and the silence must have outlasted the ramp (the first answer after it: 0).
+            limit = watchdog_s + MAX_DETECTION_PERIODS * period_s
+            if not unseen:
+                checks["watchdog_in_time"] = (
+                    record.silence_detect_s is not None and record.silence_detect_s <= limit
+                    and bool(own) and own[0].at_s <= limit)
+                checks["ramp_to_zero_in_20ms"] = (
+                    checks["ramp_to_zero_in_20ms"] and own_zero is not None
+                    and own_zero.at_s <= limit + RAMP_TIME_S + 1e-9)
+            else:
+                checks["watchdog_in_time"] = record.silence_detect_s is None
+                checks["ramp_to_zero_in_20ms"] = (episode.get("unseen", False)
+                                                  and record.silence_s is not None
+                                                  and record.silence_s >= limit + RAMP_TIME_S)
         else:
             checks["failsafe_within_3_periods"] = (
                 measured["time_to_failsafe_periods"] is not None
@@ -487,10 +564,14 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
     else:
         checks["no_failsafe"] = not late and "FAILSAFE" not in modes
         if kind.dead is not None:
-            # The actuator's E2E check may refuse the new ECU's first ForceCmds: its counter
-            # restarts at 0, which is WRONG_SEQUENCE unless it happens to follow on, and Profile 1
-            # then wants SyncCounterInit (1) good frames (SYNC) before it accepts again.
-            checks["active_at_restart"] = measured["recovery_periods"] in (1, 2, 3)
+            # The restarted ECU answers with its controller from its first frame; the actuator
+            # accepts it once its own E2E_P01Check does, which the twin of that check, in the
+            # state the old ECU left it, tells: the refusals and then the first accepted one.
+            refusals = restart_refusals(record.restart_rx)
+            measured["expected_refusals_at_restart"] = refusals
+            checks["active_at_restart"] = (refusals is not None
+                                           and measured["recovery_periods"] == refusals + 1
+                                           and record.refused == refusals)
     return {"kind": kind.name, "injected": kind.injected, "expected": kind.expected,
             "informational": kind.informational, "onset_period": onset,
             "measured": measured, "checks": checks, "passed": all(checks.values())}

@@ -22,6 +22,7 @@ python-can log (``.log``: candump format, readable by ``candump``/``canplayer`` 
 from __future__ import annotations
 
 import math
+import socket
 import statistics
 import time
 from collections.abc import Iterator
@@ -46,6 +47,7 @@ from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.interface import BusError, can_interfaces
 
 LOCKSTEP_ECU_TIMEOUT_MS = 10_000
+RX_BUFFER_BYTES = 16 << 20  # ~10 s of ForceCmd and EcuStatus at about 1.5 kB of buffer each
 
 
 @dataclass(frozen=True)
@@ -350,14 +352,31 @@ class DeferredLog(can.Listener):
         self.writer.stop()
 
 
+def _hold_seconds_of_frames(bus: can.BusABC) -> None:
+    """Give the socket room for seconds of the ECU's frames (RX_BUFFER_BYTES), so a bench that
+    pauses while the ECU runs on its own timer (bus silence) drops none of them: beyond the
+    system's limit as root (SO_RCVBUFFORCE), else up to it."""
+    sock = getattr(bus, "socket", None)
+    if sock is None:
+        return
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, RX_BUFFER_BYTES)
+            return
+        except (OSError, TypeError):
+            continue
+
+
 def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
     """A python-can SocketCAN bus on ``iface`` that receives only ForceCmd and EcuStatus."""
     if iface not in can_interfaces():
         raise BusError(f"interface {iface}: no such CAN interface here; see resolve_bus()")
     filters = [{"can_id": db.get_message_by_name(name).frame_id, "can_mask": 0x7FF,
                 "extended": False} for name in (FORCE_FRAME, STATUS_FRAME)]
-    return can.Bus(interface="socketcan", channel=iface, can_filters=filters,
-                   receive_own_messages=False)
+    bus = can.Bus(interface="socketcan", channel=iface, can_filters=filters,
+                  receive_own_messages=False)
+    _hold_seconds_of_frames(bus)
+    return bus
 
 
 @contextmanager

@@ -21,6 +21,7 @@ from hil.can.faults import (
     Record,
     judge,
     ramp_step_raw,
+    restart_refusals,
     toward_zero,
 )
 
@@ -113,17 +114,43 @@ class Leaky:
         return max(-LIMIT_RAW, min(LIMIT_RAW, self.s))
 
 
-def ecu_answers(kind, out, *, recovery=RECOVERY_PERIODS, ramp_step=750, use_bad=False):
-    """Answers by the firmware's rules for the frames of ``out``; the trip at the kind's."""
+WATCHDOG_S = 0.4
+
+
+def own_periods(start, *, n=25, at=WATCHDOG_S + 0.0005, ramp_step=750, hold=False):
+    """The ECU's own ForceCmds after its watchdog trips: the ramp from ``start``, one a period."""
+    out, force = [], start
+    for i in range(n):
+        force = force if hold else toward_zero(force, ramp_step)
+        out.append(Delivered(ONSET + 20, None, answer=force, at_s=at + i * T))
+    return out
+
+
+def ecu_answers(kind, out, *, recovery=RECOVERY_PERIODS, ramp_step=750, use_bad=False,
+                silence=None):
+    """Answers by the firmware's rules for the frames of ``out``; the trip at the kind's.
+
+    Watchdog kinds: ``silence(prev)`` gives what the bus shows of the ECU's own periods in the
+    silence (default: the ramp from the last force, or for the interface down, the unseen mark).
+    """
     ctrl, held, prev = Leaky(), None, 0
     delivered = [Delivered(p, f) for p, f in out if f.answered]
     trip_period = None if kind.trip is None else ONSET + kind.trip
     first_clean = ONSET + kind.span
     mode, good_run = "active", 0
+    if silence is None:
+        def silence(prev):
+            down = "down" in kind.actions.values()
+            return [Delivered(first_clean, None)] if down else own_periods(prev)
+    answers = []
     for d in delivered:
         f = d.frame
         if kind.watchdog and mode == "active" and d.period >= first_clean and good_run == 0:
             mode = "failsafe"  # the watchdog tripped in the silence before this frame
+            own = silence(prev)
+            answers += own
+            prev = next((o.answer for o in reversed(own) if o.answer is not None), 0)
+        answers.append(d)
         if mode == "active" and trip_period is not None and d.period == trip_period \
                 and d is [x for x in delivered if x.period == trip_period][-1]:
             mode = "failsafe"
@@ -143,7 +170,7 @@ def ecu_answers(kind, out, *, recovery=RECOVERY_PERIODS, ramp_step=750, use_bad=
                 d.answer = prev = ctrl.step(*held)
             else:
                 d.answer = prev = toward_zero(prev, ramp_step)
-    return delivered
+    return answers
 
 
 def status(mode, faults=(), rejected=0, missed=0):
@@ -155,18 +182,24 @@ def record_for(kind, delivered, periods, *, rejected=None, exit_codes=(0,)):
     rec = Record(onset=ONSET, periods=periods, delivered=delivered,
                  applied=[0.0] * periods, ecu_exit=list(exit_codes))
     for d in delivered:
-        rec.applied[d.period] = d.answer * SCALE
+        if d.answer is not None:
+            rec.applied[d.period] = d.answer * SCALE
     rejected = kind.rejected if rejected is None else rejected
+    own = sum(1 for d in delivered if d.frame is None and d.answer is not None)
     rec.statuses = [(ONSET - 1, status("ACTIVE")),
                     (ONSET + kind.span, status("FAILSAFE" if kind.failsafe else "ACTIVE",
                                                [kind.flag] if kind.flag else [])),
-                    (periods - 1, status("ACTIVE", rejected=rejected, missed=kind.missed or 0))]
+                    (periods - 1, status("ACTIVE", rejected=rejected,
+                                         missed=kind.missed or own))]
+    if kind.watchdog:
+        rec.silence_s = WATCHDOG_S + 0.1
+        rec.silence_detect_s = None if "down" in kind.actions.values() else WATCHDOG_S + 0.0004
     return rec
 
 
 def run_judge(kind, rec):
     return judge(kind, rec, Leaky(), force_limit_raw=LIMIT_RAW, force_scale=SCALE,
-                 period_s=T, watchdog_s=0.4)
+                 period_s=T, watchdog_s=WATCHDOG_S)
 
 
 @pytest.mark.parametrize("name", ["crc-burst", "replay", "masquerade", "duplicate-burst",
@@ -238,23 +271,63 @@ def test_selection_table_and_cli_errors(capsys):
     assert table.rstrip().endswith("| pass |")
 
 
-def test_watchdog_kinds_judged_on_the_silence_and_the_ramp_after_it():
+def test_watchdog_kinds_judged_on_the_ramp_of_the_ecus_own_periods():
     kind = KINDS["stall"]
     periods = ONSET + kind.span + RECOVERY_PERIODS + 10
     out, _ = stream(kind, periods)
     out = [(p, f if p >= ONSET or not f.good else f.__class__(f.data, (300 + p, 0)))
            for p, f in out]
-    rec = record_for(kind, ecu_answers(kind, out), periods)
-    rec.silence_detect_s = 0.4051
-    result = run_judge(kind, rec)
+
+    def judged(**options):
+        return run_judge(kind, record_for(kind, ecu_answers(kind, out, **options), periods))
+
+    result = judged()
     assert result["passed"], result["checks"]
-    assert result["measured"]["recovery_periods"] == RECOVERY_PERIODS
-    rec.silence_detect_s = 0.5
+    m = result["measured"]
+    assert m["recovery_periods"] == RECOVERY_PERIODS and m["silence_to_first_ramp_ms"] == 400.5
+    assert m["ramp_max_step_N"] == 75.0 and m["ramp_periods"] <= 20
+    assert m["own_period_force_cmds"] == 25
+
+    rec = record_for(kind, ecu_answers(kind, out), periods)
+    rec.silence_detect_s = 0.5  # the FAILSAFE report late
     assert not run_judge(kind, rec)["checks"]["watchdog_in_time"]
     rec.silence_detect_s = None  # no FAILSAFE report although the bus was up
     assert not run_judge(kind, rec)["checks"]["watchdog_in_time"]
-    down = KINDS["iface-down-up"]  # there the report cannot reach the bus
+    late = judged(silence=lambda prev: own_periods(prev, at=WATCHDOG_S + 0.0035))
+    assert not late["checks"]["watchdog_in_time"]
+    # The ECU that ramps only on frames: nothing in the silence, the ramp after it.
+    on_frames = judged(silence=lambda prev: [])
+    assert not on_frames["checks"]["watchdog_in_time"]
+    held = judged(silence=lambda prev: own_periods(prev, hold=True))
+    assert not held["checks"]["forces_as_specified"]
+    slow = judged(silence=lambda prev: own_periods(prev, ramp_step=700))
+    assert not slow["checks"]["forces_as_specified"]
+
+    down = KINDS["iface-down-up"]  # its frames cannot leave: the first answer after up is 0
     assert run_judge(down, record_for(down, ecu_answers(down, out), periods))["passed"]
+    ramp_after = run_judge(down, record_for(down, ecu_answers(down, out, silence=lambda p: []),
+                                            periods))
+    assert not ramp_after["checks"]["ramp_to_zero_in_20ms"]
+    short = record_for(down, ecu_answers(down, out), periods)
+    short.silence_s = WATCHDOG_S + 0.01  # down too briefly for the ramp to have run out
+    assert not run_judge(down, short)["checks"]["ramp_to_zero_in_20ms"]
+
+
+@pytest.mark.parametrize(("last_counter", "refused"), [
+    (14, 0),  # 0 follows on: OK
+    (12, 0),  # 2 lost, within MaxDeltaCounter (2, +1 by the check): OK_SOME_LOST
+    (0, 1),   # REPEATED, then 1 follows on
+    (5, 2),   # WRONG_SEQUENCE re-bases the counter, then SYNC (SyncCounterInit 1), then OK
+])
+def test_restart_refusals_follow_e2e_profile_1(last_counter, refused):
+    rx = E2EReceiver(0x200)
+    sender = E2ESender(0x200, counter=(last_counter - 3) % 15)
+    for _ in range(4):
+        assert rx.check(sender.protect(bytes(8))).accepted
+    assert rx.last_valid_counter == last_counter
+    assert restart_refusals(rx) == refused
+    assert rx.last_valid_counter == last_counter, "the actuator's own state is left alone"
+    assert restart_refusals(None) is None
 
 
 def test_a_failsafe_before_the_fault_fails_the_kind():
