@@ -38,16 +38,17 @@ from hil.sim.sensors import SensorSet
 
 # The fault starts at the first period after ONSET_MIN where the ECU pushes with at least
 # ONSET_FORCE_N (so the ramp has something to ramp), at ONSET_MAX at the latest.
-ONSET_MIN, ONSET_FORCE_N, ONSET_MAX = 60, 250.0, 400
+ONSET_MIN, ONSET_FORCE_N, ONSET_MAX = 60, 200.0, 600
 TAIL = 30            # periods after the expected return to ACTIVE (three EcuStatus reports)
 # The ECU's silence watchdog in the kinds about silence: well above the pauses of a lock-step
 # bench in a busy emulated VM (up to 1 s seen on a loaded host). The other kinds keep the
 # lock-step default (a pause is no fault).
 WATCHDOG_MS = 3000
-SILENCE_AFTER_S = 0.5  # wall silence beyond the watchdog: the ramp (20 ms) and its zeros after
+SILENCE_AFTER_S = 0.2  # wall silence beyond the watchdog: the ramp (20 ms) and its zeros after
+UP_LISTEN_S = 0.05  # after `ip link set up`: the ECU's own ForceCmds before the first frame
 ANSWER_TIMEOUT_S = 5.0  # a loaded emulated VM answers late, not never
 DEAD_WAIT_S = 0.02   # answer wait while no ECU process exists
-SCENARIO = "class-b-30"
+SCENARIO = "class-e-30"  # a rough road: the design's C1 pushes past ONSET_FORCE_N there
 
 
 class MatrixError(RuntimeError):
@@ -115,14 +116,16 @@ class _Bench:
         self.link.log_writer.on_message_received(msg)
         return msg.timestamp
 
-    def answers(self, expected: int, timeout_s: float, sent_at: float) -> tuple[list, int, list]:
-        """Accepted ForceCmd replies until ``expected`` ForceCmd frames arrived after ``sent_at``
-        (wall clock) or time is up, the number the bench's E2E check refused, and the accepted
-        ForceCmds received before ``sent_at``: the ECU's own periods in a silence just ended."""
+    def answers(self, expected: int, timeout_s: float,
+                own_echo: int | None = None) -> tuple[list, int, list]:
+        """Accepted ForceCmd replies until ``expected`` answers arrived or time is up, the number
+        the bench's E2E check refused, and the accepted ForceCmds that echo ``own_echo``: the
+        ECU's own periods of a silence these frames end (they echo the frame before it and
+        come before the first answer)."""
         base = self.link.counts["received"]
         deadline = time.monotonic() + timeout_s
-        replies, early = [], []
-        while self.link.counts["received"] - base - len(early) < expected:
+        replies, own = [], []
+        while self.link.counts["received"] - base - len(own) < expected:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 break
@@ -130,8 +133,9 @@ class _Bench:
             # last one it would sit out the whole timeout.
             reply = self.link.receive(min(remaining, 0.05))
             if reply is not None:
-                (early if reply.timestamp < sent_at else replies).append(reply)
-        return replies, self.link.counts["received"] - base - len(replies) - len(early), early
+                (own if own_echo is not None and reply.echo == own_echo and not replies
+                 else replies).append(reply)
+        return replies, self.link.counts["received"] - base - len(replies) - len(own), own
 
     def ip_link(self, state: str) -> None:
         done = subprocess.run(["ip", "link", "set", state, self.iface], capture_output=True,
@@ -180,8 +184,8 @@ def _own(period: int, reply, since: float) -> Delivered:
 def _wait_silently(bench: _Bench, record: Record, period: int, seconds: float,
                    since: float) -> list:
     """Listen without sending for ``seconds``; note when a FAILSAFE EcuStatus arrived (kernel
-    receive time) after the last frame sent at ``since`` (wall clock), and return the ForceCmds
-    of the ECU's own periods that came."""
+    receive time) after ``since`` (the answer to the last frame, wall clock), and return the
+    ForceCmds of the ECU's own periods that came."""
     end = time.monotonic() + seconds
     replies = []
     while (left := end - time.monotonic()) > 0:
@@ -215,7 +219,10 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
     inj = Injector(kind, bench.link.sender, seed=seed)
     u, restart, last_send = 0.0, False, time.time()
     silent_s = (WATCHDOG_MS / 1000 + SILENCE_AFTER_S) / kind.span if kind.watchdog else 0.0
-    silence_from = None  # the send time of the last frame before a silence
+    # A silence is timed from the ECU's answer to the frame before it (the ECU had that frame
+    # then; the bench's own send-to-answer delay is not the ECU's), and its own periods' ForceCmds
+    # echo that frame.
+    last_answer, silence_from, own_echo = None, None, None
     k = 0
     try:
         bench.start_ecu()
@@ -237,6 +244,9 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
                 bench.drain_errors()
                 if not any(d.frame is None for d in record.delivered):
                     record.delivered.append(Delivered(k, None))  # own periods, unseen
+                # The ECU's own ForceCmds now reach the bus, their counter far on from the last
+                # seen (sends failed while down): the actuator's check re-synchronises on them.
+                _wait_silently(bench, record, k, UP_LISTEN_S, silence_from)
             defl_raw, defl = sensors.deflection.read(float(plant.x[0]), float(noise[k, 0]))
             acc_raw, acc = sensors.acceleration.read(plant.body_acc(u), float(noise[k, 1]))
             frames = inj.frames(k, bench.link.encode_sensor(defl, acc), (defl_raw, acc_raw))
@@ -247,21 +257,26 @@ def run_kind(kind: FaultKind, iface: str, vehicle: Vehicle, fixed: dict, out_dir
                 if frame.answered:
                     sent.append(Delivered(k, frame, restart=restart))
                     restart = False
-            if silent_s and frames and silence_from is not None and record.silence_s is None:
+            ends_silence = bool(silent_s and frames and silence_from is not None
+                                and record.silence_s is None)
+            if ends_silence:
                 record.silence_s = first_send - silence_from
             dead = (kind.dead is not None and inj.onset is not None
                     and inj.onset + kind.dead[0] <= k < inj.onset + kind.dead[1]
                     or bench.ecu is not None and not bench.ecu.running())
             replies, refused, early = bench.answers(
                 len(sent), DEAD_WAIT_S if dead else ANSWER_TIMEOUT_S,
-                first_send if first_send is not None else time.time())
-            if silence_from is None:  # no silence yet: a late answer is an answer
-                replies, early = early + replies, []
+                own_echo if ends_silence else None)
             record.refused += refused
             _match(sent, replies)
             record.delivered += [_own(k, r, silence_from) for r in early] + sent
+            if replies:
+                last_answer = replies[-1]
             if silent_s and not frames:
-                silence_from = last_send if silence_from is None else silence_from
+                if silence_from is None:
+                    silence_from = last_answer.timestamp
+                    own_echo = last_answer.echo
+                    record.last_answer_delay_s = last_answer.timestamp - last_send
                 own = _wait_silently(bench, record, k, silent_s, silence_from)
                 replies = replies + own
             if replies:

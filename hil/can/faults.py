@@ -335,8 +335,9 @@ class Record:
     applied: list[float] = field(default_factory=list)
     delivered: list[Delivered] = field(default_factory=list)
     statuses: list[tuple[int, dict]] = field(default_factory=list)
-    silence_detect_s: float | None = None  # watchdog: last frame -> FAILSAFE EcuStatus (wall)
-    silence_s: float | None = None  # watchdog: last frame before -> first frame after (wall)
+    silence_detect_s: float | None = None  # watchdog: last answer -> FAILSAFE EcuStatus (wall)
+    silence_s: float | None = None  # watchdog: last answer before -> first frame after (wall)
+    last_answer_delay_s: float | None = None  # the last frame's send -> its answer
     restart_rx: E2EReceiver | None = None  # the actuator's ForceCmd check when the ECU restarted
     refused: int = 0  # ForceCmd the bench's (the actuator's) E2E check refused
     bench_e2e_errors: int = 0
@@ -357,7 +358,9 @@ def _replay_shadow(record: Record, controller, ramp_step: int) -> dict:
     def ramp_on(n, d):
         """In the ramp: one more step of it, or (False) not the ramp."""
         episode = out["episodes"][-1]
-        if prev is None or d.answer != toward_zero(prev, ramp_step):
+        if prev is None:  # after a refused answer: at zero the ramp stays there
+            return episode["zero"] is not None and d.answer == 0
+        if d.answer != toward_zero(prev, ramp_step):
             return False
         if episode["zero"] is None:
             episode["steps"].append(abs(d.answer - prev))
@@ -488,6 +491,8 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
         "silence_to_first_ramp_ms": round(1e3 * own[0].at_s, 1) if own else None,
         "silence_to_zero_ms": round(1e3 * own_zero.at_s, 1) if own_zero else None,
         "silence_ms": None if record.silence_s is None else round(1e3 * record.silence_s, 1),
+        "last_frame_to_answer_ms": (None if record.last_answer_delay_s is None
+                                    else round(1e3 * record.last_answer_delay_s, 1)),
         "own_period_force_cmds": len(own),
         "force_at_onset_N": round(record.applied[onset - 1], 1) if onset > 0 else 0.0,
         "max_abs_force_N": round(max((abs(f) for f in window), default=0.0), 1),
@@ -552,8 +557,7 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
                 checks["ramp_to_zero_in_20ms"] = (
                     checks["ramp_to_zero_in_20ms"] and own_zero is not None
                     and own_zero.at_s <= limit + RAMP_TIME_S + 1e-9)
-            else:
-                checks["watchdog_in_time"] = record.silence_detect_s is None
+            else:  # the EcuStatus after up says FAILSAFE, but when it tripped cannot be seen
                 checks["ramp_to_zero_in_20ms"] = (episode.get("unseen", False)
                                                   and record.silence_s is not None
                                                   and record.silence_s >= limit + RAMP_TIME_S)

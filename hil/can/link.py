@@ -48,6 +48,7 @@ from hil.can.interface import BusError, can_interfaces
 
 LOCKSTEP_ECU_TIMEOUT_MS = 10_000
 RX_BUFFER_BYTES = 16 << 20  # ~10 s of ForceCmd and EcuStatus at about 1.5 kB of buffer each
+SO_RCVBUFFORCE = 33  # Linux (asm-generic/socket.h); Python's socket module does not name it
 
 
 @dataclass(frozen=True)
@@ -359,7 +360,7 @@ def _hold_seconds_of_frames(bus: can.BusABC) -> None:
     sock = getattr(bus, "socket", None)
     if sock is None:
         return
-    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+    for option in (getattr(socket, "SO_RCVBUFFORCE", SO_RCVBUFFORCE), socket.SO_RCVBUF):
         try:
             sock.setsockopt(socket.SOL_SOCKET, option, RX_BUFFER_BYTES)
             return
