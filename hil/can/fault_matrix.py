@@ -352,7 +352,9 @@ def format_table(summary: dict) -> str:
               f"{m['silence_to_failsafe_ms']} ms (watchdog)" if m["silence_to_failsafe_ms"]
               is not None else "watchdog" if m["time_to_failsafe_periods"] is None
               else str(m["time_to_failsafe_periods"]))
-        ramp = "-" if m["ramp_periods"] is None else f"{m['ramp_max_step_N']} / {m['ramp_periods']}"
+        ramp = ("-" if m["ramp_periods"] is None else "unseen (bus down)"
+                if m["ramp_max_step_N"] is None else f"{m['ramp_max_step_N']} / {m['ramp_periods']}"
+                + (f" (0 at {m['silence_to_zero_ms']} ms)" if m["silence_to_zero_ms"] else ""))
         rec = "-" if m["recovery_periods"] is None else str(m["recovery_periods"])
         failed = ", ".join(k for k, ok in r["checks"].items() if not ok)
         verdict = (f"info ({failed or 'all checks held'})" if r["informational"]

@@ -486,7 +486,7 @@ def judge(kind: FaultKind, record: Record, controller, *, force_limit_raw: int, 
         "failsafe": ramp_p is not None,
         "time_to_failsafe_periods": (None if ramp_p is None or kind.trip is None
                                      else ramp_p - (onset + kind.trip)),
-        "silence_to_failsafe_ms": (None if record.silence_detect_s is None
+        "silence_to_failsafe_ms": (None if record.silence_detect_s is None or unseen
                                    else round(1e3 * record.silence_detect_s, 1)),
         "silence_to_first_ramp_ms": round(1e3 * own[0].at_s, 1) if own else None,
         "silence_to_zero_ms": round(1e3 * own_zero.at_s, 1) if own_zero else None,
