@@ -13,7 +13,7 @@ BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
-.PHONY: help system-deps venv demo test test-layout lint clean
+.PHONY: help system-deps venv demo demo-run test test-layout lint clean
 # Keep intermediate objects: the pattern-rule chains would otherwise delete them after each build.
 .SECONDARY:
 
@@ -52,16 +52,28 @@ include bench/bench.mk
 include tests/fuzz/fuzz.mk
 include report/report.mk
 
+# `make demo` and each part of `make test` record their wall time and commit in
+# build/bench/times/<target>.json (bench/timed.py); `make bench` merges them, re-running nothing.
+TIMED      = $(PY) -m bench.timed --dir $(BUILD)/bench/times --name
+TEST_PARTS := lint test-layout regen-check report-check test-codegen test-firmware fuzz-smoke \
+              cross-test test-hil test-report
+
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
-demo: system-deps $(VENV_STAMP) regen firmware design-json
+demo: system-deps $(VENV_STAMP)
+	@$(TIMED) demo -- $(MAKE) --no-print-directory demo-run
+demo-run: regen firmware design-json
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP) lint-c
 	$(VENV)/bin/ruff check codegen hil bench report tests
 
-test: system-deps lint test-layout regen-check report-check test-codegen test-firmware fuzz-smoke \
-	cross-test test-hil test-report
+test: system-deps $(VENV_STAMP)
+	@$(TIMED) test -- $(MAKE) --no-print-directory $(TEST_PARTS:%=timed-%)
 	@echo "make test: all suites passed"
+
+# One part of `make test` in its own make, timed.
+timed-%: $(VENV_STAMP)
+	@$(TIMED) $* -- $(MAKE) --no-print-directory $*
 
 # Package layout (no import cycle, stages in data-flow order) and the bench merge: milliseconds.
 test-layout: $(VENV_STAMP)

@@ -97,6 +97,7 @@ def robustness_json(result: Result) -> dict:
         "actuator": {"bandwidth_hz": v.actuator.bandwidth_hz,
                      "delay_samples": v.actuator.delay_samples},
         "price_of_robustness": d.checks.get("price_of_robustness"),
+        "reduction": d.checks.get("reduction"),
         "designs": {},
     }
     for name, check in d.robustness.items():

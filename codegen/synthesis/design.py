@@ -4,7 +4,9 @@
 road class and speed, chooses for each design the z2 weights (and for C1/C2 the γ back-off) that
 minimise the nominal random-road RMS body acceleration while every limit of the design scenarios
 and every requirement on every car of the uncertainty box holds
-(``codegen.synthesis.weight_search``, ``codegen.analysis.robustness``), and reports the linear
+(``codegen.synthesis.weight_search``, ``codegen.analysis.robustness``), truncates each to the
+lowest order that still passes every box check within 1 % of its comfort
+(``codegen.synthesis.reduction``), and reports the linear
 closed-loop figures of passive, C1, C2 and LQG and their robustness report. See docs/design.md.
 """
 
@@ -41,6 +43,7 @@ from codegen.synthesis.hinf import (
     slicot_gamma_opt,
 )
 from codegen.synthesis.lqg import lqg_bound
+from codegen.synthesis.reduction import reduce
 from codegen.synthesis.weight_search import SearchResult, SearchSettings, search
 from codegen.synthesis.weights import StateSpaceFilter, weighted_plant, with_body_load
 
@@ -220,7 +223,10 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
                                extra_starts=(bound.weights,) if bound else (),
                                implementable=implementable)
 
-    controllers = {name: r.best.controller for name, r in results.items()}
+    progress("order reduction: balanced truncation, every check on every car of the box")
+    reductions = {name: reduce(r.best.controller, cars, progress=progress)
+                  for name, r in results.items()}
+    controllers = {name: r.controller for name, r in reductions.items()}
     searches = {k: _search_json(r) for k, r in results.items()}
     searches["lqg"]["bound"] = (
         {"failed": bound_failure} if bound is None else
@@ -240,6 +246,7 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
         "c2_weight": {"name": wk.name, **WK_PARAMETERS},
         "lqg_bound_rms_body_acc_m_s2": bound.rms_body_acc if bound else None,
         "price_of_robustness": {k: _price(r) for k, r in results.items()},
+        "reduction": {k: r.to_json() for k, r in reductions.items()},
         "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
                                  "disk_margin_min": cars.disk_margin_min,
                                  "extra_delay_samples": cars.extra,

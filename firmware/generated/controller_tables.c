@@ -4,35 +4,28 @@
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
  */
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q11.20 (LSB 9.53674e-07), |x0| <= 1038133844 (1.05 bits below INT32_MAX), row shift 31
- *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 752704015 (1.51 bits below INT32_MAX), row shift 28
- *   x2: Q9.22 (LSB 2.38419e-07), |x2| <= 687490795 (1.64 bits below INT32_MAX), row shift 20
- *   x3: Q5.26 (LSB 1.49012e-08), |x3| <= 544859238 (1.98 bits below INT32_MAX), row shift 20
- *   x4: Q13.18 (LSB 3.8147e-06), |x4| <= 539774031 (1.99 bits below INT32_MAX), row shift 18
- *   x5: Q8.23 (LSB 1.19209e-07), |x5| <= 553800664 (1.96 bits below INT32_MAX), row shift 19
- *   x6: Q12.19 (LSB 1.90735e-06), |x6| <= 839273009 (1.36 bits below INT32_MAX), row shift 16
- *   x7: Q3.28 (LSB 3.72529e-09), |x7| <= 1027419514 (1.06 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 95489889494532096; state accumulators |acc_i| <= 4612341381539696968, 576463373923112488, 2726721140585216, 2267794479697456, 513181677304896, 967776218258952, 93525443735424, 67895169617664
- *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
- * |force - float controller| <= 5.1255 N for the same inputs and applied force. */
+ *   x0: Q7.24 (LSB 5.96046e-08), |x0| <= 846305014 (1.34 bits below INT32_MAX), row shift 28
+ *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 644163476 (1.74 bits below INT32_MAX), row shift 29
+ *   x2: Q0.31 (LSB 4.65661e-10), |x2| <= 1068172115 (1.01 bits below INT32_MAX), row shift 21
+ *   x3: Q0.31 (LSB 4.65661e-10), |x3| <= 825319475 (1.38 bits below INT32_MAX), row shift 19
+ *   x4: Q-7.38 (LSB 3.63798e-12), |x4| <= 1042422080 (1.04 bits below INT32_MAX), row shift 16
+ *   output accumulator |acc| <= 172156917324808192; state accumulators |acc_i| <= 576650612259818856, 1152865308117349600, 5288480400397136, 1165265960424512, 68924988350952
+ *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
+ * |force - float controller| <= 8.8213 N for the same inputs and applied force. */
 #include "controller_tables.h"
 
 static const int32_t out_coef[CTRL_NX + CTRL_NY] = {
-    36083273, 6891455, 905889, -137210,
-    15858, 367144, -2484, 12079,
-    -1841574394, -1471392755,
+    29342603, 49637940, -457679, 665500,
+    12733, -1826104217, -1474009586,
 };
 
-/* CTRL_NX rows of [x0..x7, y0, y1, u] */
+/* CTRL_NX rows of [x0..x4, y0, y1, u] */
 static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
-    2147104071, 684265, 0, 0, 0, 0, 0, 0, -7287992, 24346170, 863507,
-    -25561, 268388009, 0, 0, 0, 0, 0, 0, 7715, -1514313335, 2695,
-    0, 0, 927797, 313279, 0, 0, 0, 0, -1844760816, 29563944, -7523360,
-    0, 0, -96099, 927797, 0, 0, 0, 0, 2042439918, -56180252, -15131746,
-    0, 0, 0, 0, 231188, 0, 0, 0, 0, 0, 1113948504,
-    0, 0, 0, 0, 0, 425069, 0, 0, -1621708421, -36656001, -40413723,
-    0, 0, 0, 0, 0, 0, 29447, 0, 0, 0, 2019232848,
-    0, 0, 0, 0, 0, 0, 0, 502, -5335, -2011196115, 60938912,
+    268388029, 115143, 0, 0, 0, -6440890, 1349342439, 967423,
+    -37972, 536776059, 0, 0, 0, 513053, -2012210964, -87924,
+    0, 0, 1822122, 615039, 0, 1483698415, 172826959, -29065390,
+    0, 0, -54937, 455530, 0, -2049176684, 50143330, -17060440,
+    0, 0, 0, 0, 551, -81826234, -1972750718, -27823151,
 };
 
 static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;

@@ -12,13 +12,13 @@
 
 #include "controller.h"
 
-#define CTRL_NX 8
+#define CTRL_NX 5
 #define CTRL_NY 2
 #define CTRL_SAMPLE_PERIOD_US 1000
 #define CTRL_FORCE_LIMIT_RAW 15000
 /* The shifts of ctrl_tables as constants: ctrl_step() specialises its step to them. */
 #define CTRL_OUT_SHIFT 32
-#define CTRL_STATE_SHIFTS {31, 28, 20, 20, 18, 19, 16, 16}
+#define CTRL_STATE_SHIFTS {28, 29, 21, 19, 16}
 
 extern const ctrl_tables_t ctrl_tables;
 

@@ -52,3 +52,51 @@ def test_cli_writes_and_names_the_parts(tmp_path, capsys):
     parts(tmp_path, codegen={"regen_s": 8.0}, firmware={"ctrl_step": 280})
     assert main(["merge", "--dir", str(tmp_path), "--quiet"]) == 0
     assert capsys.readouterr().out == f"{tmp_path / 'results.json'}: 2 parts (codegen, firmware)\n"
+
+
+def test_wall_times_join_the_results_marked_stale_from_another_commit(tmp_path):
+    parts(tmp_path, design={"wall_s": 1.0})
+    times = tmp_path / "times"
+    times.mkdir()
+    for name, seconds, commit, code in (("demo", 150.0, "abc", 0), ("test", 500.0, "abc", 0),
+                                        ("lint", 3.5, "old", 0), ("test-hil", 250.0, "abc", 2)):
+        (times / f"{name}.json").write_text(json.dumps(
+            {"target": name, "seconds": seconds, "exit_code": code, "commit": commit,
+             "dirty": False}))
+    _, merged = merge(tmp_path, commit="abc")
+    wall = merged["wall-times"]
+    assert list(merged) == ["design", "wall-times"] and wall["commit"] == "abc"
+    assert wall["targets"]["lint"]["stale"] and not wall["targets"]["demo"]["stale"]
+    assert wall["targets"]["test-hil"]["exit_code"] == 2
+    assert wall["goals"]["demo"] == {"goal_s": 180.0, "seconds": 150.0, "goal_met": True,
+                                     "stale": False}
+    assert wall["goals"]["test"]["goal_met"] is False              # 500 s > 8 min
+    _, merged = merge(tmp_path, commit="new")
+    assert all(t["stale"] for t in merged["wall-times"]["targets"].values())
+
+
+def test_a_bad_wall_time_is_named(tmp_path):
+    parts(tmp_path, design={"wall_s": 1.0})
+    (tmp_path / "times").mkdir()
+    (tmp_path / "times" / "lint.json").write_text('{"seconds": "fast"}')
+    with pytest.raises(BenchResultError, match=r"lint.json: seconds: must be a number >= 0"):
+        merge(tmp_path, commit="abc")
+    assert not (tmp_path / "results.json").exists()
+
+
+def test_timed_records_the_command_and_passes_its_exit_code(tmp_path):
+    import sys
+
+    from bench.timed import git_state
+    from bench.timed import main as timed
+
+    assert timed(["--name", "ok", "--dir", str(tmp_path), "--", sys.executable, "-c",
+                  "import time; time.sleep(0.2)"]) == 0
+    doc = json.loads((tmp_path / "ok.json").read_text())
+    assert doc["target"] == "ok" and doc["exit_code"] == 0 and 0.2 <= doc["seconds"] < 30
+    assert doc["commit"] == git_state()[0]
+    assert timed(["--name", "bad", "--dir", str(tmp_path), "--", sys.executable, "-c",
+                  "raise SystemExit(3)"]) == 3
+    assert json.loads((tmp_path / "bad.json").read_text())["exit_code"] == 3
+    assert timed(["--name", "x", "--dir", str(tmp_path), sys.executable]) == 2
+    assert not (tmp_path / "x.json").exists()

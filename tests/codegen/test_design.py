@@ -52,8 +52,10 @@ def test_interface(paper_design):
         assert np.all(ctrl.Dy == 0)
     # car 5 + actuator lag 1 + Padé delay 1 + body load 1 (docs/design.md, Robustness)
     assert d.plant.nx == 7
-    assert d.controllers["c1"].nx == 8 and d.controllers["lqg"].nx == 8
-    assert d.controllers["c2"].nx == 12                  # + the 4 states of the ISO 2631 weight
+    # synthesised at the generalised plant's order, then truncated (test_reduction.py)
+    full = {n: r["full_order"] for n, r in d.checks["reduction"].items()}
+    assert full == {"c1": 8, "lqg": 8, "c2": 12}         # c2: + the 4 states of the ISO 2631 weight
+    assert all(d.controllers[n].nx == r["order"] for n, r in d.checks["reduction"].items())
     assert d.plant.road_class == "B" and d.plant.speed == 30.0
 
 
@@ -151,7 +153,11 @@ def test_search_table_explains_every_candidate(paper_design):
         rows = [r for r in table if r["design"] == name]
         chosen = [r for r in rows if r["verdict"].startswith("CHOSEN")]
         assert len(chosen) == 1
-        assert chosen[0]["rms_body_acc_m_s2"] == pytest.approx(
+        # the table is the full-order search; the shipped controller is its truncation
+        record = paper_design.checks["reduction"][name]
+        kept = [t for t in record["tried"] if t["order"] == record["order"]]
+        cost = kept[0]["nominal_comfort_cost"] if kept else 0.0
+        assert chosen[0]["rms_body_acc_m_s2"] * (1 + cost) == pytest.approx(
             paper_design.linear_metrics[name]["rms"]["body_acc_m_s2"])
         better = [r for r in rows if r.get("rms_body_acc_m_s2", math.inf)
                   < chosen[0]["rms_body_acc_m_s2"]]

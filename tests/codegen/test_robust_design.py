@@ -164,3 +164,7 @@ def test_air_spring_vehicle_meets_every_requirement(tmp_path, capsys):
         assert design["meets_every_requirement"], (name, design["first_failure"])
         assert design["worst"]["disk_margin"]["value"] >= 0.5
         assert design["worst"]["static_sag_vs_passive"]["value"] <= 1 + 1e-6
+        # the report is of the truncated controller; its comfort cost within the tolerance
+        reduction = doc["reduction"][name]
+        assert reduction["order"] <= reduction["full_order"]
+        assert reduction["comfort_cost"] <= reduction["comfort_tolerance"]
