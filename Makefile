@@ -9,6 +9,9 @@ PY      := $(CURDIR)/$(VENV)/bin/python
 export PYTHONPATH := $(CURDIR)
 # Small dense problems: BLAS threads only contend with each other on two cores (docs/design.md).
 export OPENBLAS_NUM_THREADS := 1
+# pytest workers of the in-process suites that design cars (test-codegen, test-hil's host part).
+PYTEST_JOBS ?= 2
+PYTEST_XDIST = $(if $(filter-out 0,$(PYTEST_JOBS)),-n $(PYTEST_JOBS))
 BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed

@@ -27,9 +27,12 @@ regen: $(VENV_STAMP) $(CODEGEN_STAMP)
 	$(PY) -m codegen --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 
 # Fails (exit 1, naming the files) when firmware/generated/ differs from what regen would write.
+# The design it runs also leaves design.json and the golden vectors in build/codegen, so the
+# targets after it in `make test` (golden, design-json) find them up to date instead of designing
+# again.
 regen-check: $(VENV_STAMP) $(CODEGEN_STAMP)
-	$(PY) -m codegen --check --quiet --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) \
-		--build-dir $(CODEGEN_BUILD)
+	$(PY) -m codegen --check --quiet --golden $(GOLDEN_DIR) --vehicle $(VEHICLE) \
+		--dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 
 design-json: $(DESIGN_JSON)
 $(DESIGN_JSON): $(CODEGEN_SOURCES) $(CODEGEN_STAMP)
@@ -41,8 +44,9 @@ $(GOLDEN_CSV) &: $(CODEGEN_SOURCES) $(CODEGEN_STAMP)
 	$(PY) -m codegen --reports-only --quiet --golden $(GOLDEN_DIR) --vehicle $(VEHICLE) \
 		--dbc $(CODEGEN_DBC) --build-dir $(CODEGEN_BUILD)
 
+# Both cores (pytest-xdist; PYTEST_JOBS=0: one process): the suite designs several cars.
 test-codegen: $(VENV_STAMP)
-	$(PY) -m pytest -q tests/codegen
+	$(PY) -m pytest -q $(PYTEST_XDIST) tests/codegen
 
 bench-codegen: $(VENV_STAMP)
 	$(PY) -m bench.codegen --vehicle $(VEHICLE) --dbc $(CODEGEN_DBC) --out $(BUILD)/bench/codegen.json

@@ -27,7 +27,7 @@ endif
 
 # Host-side bench tests here, then every @pytest.mark.bus test in ONE bus session (VM here).
 test-hil: $(VENV_STAMP) firmware design-json
-	$(PY) -m pytest -q -m "not bus" tests/hil
+	$(PY) -m pytest -q $(PYTEST_XDIST) -m "not bus" tests/hil
 	$(PY) -m hil.can.interface -- $(PY) -m pytest -q -m bus tests/hil
 
 bench-hil: $(VENV_STAMP) firmware
