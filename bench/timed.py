@@ -6,11 +6,13 @@ ends (also when it fails: ``exit_code`` says so) and exits with CMD's exit code.
 ``git rev-parse HEAD`` of the working tree (None outside a repository) and ``dirty`` whether the
 tree had changes then, so ``python -m bench merge`` can tell a time of this commit from a stale one.
 The Makefile wraps ``make demo`` and every part of ``make test`` in it; nothing here re-runs them.
+Under ``make -n`` (which still runs recipe lines naming ``$(MAKE)``) nothing is recorded.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -37,6 +39,12 @@ def git_state(repo: Path = REPO) -> tuple[str | None, bool]:
     return head, bool(status.strip())
 
 
+def dry_run(makeflags: str) -> bool:
+    """``make -n`` (its flags' first word, without a dash, holds ``n``): run, record nothing."""
+    first = makeflags.split()[0] if makeflags.split() else ""
+    return not first.startswith("-") and "n" in first
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if "--" not in argv:
@@ -61,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         return 127
     seconds = time.monotonic() - start
     code = 128 - code if code < 0 else code      # killed by signal n: the shell's 128 + n
+    if dry_run(os.environ.get("MAKEFLAGS", "")):
+        return code
     write_json(args.dir / f"{args.name}.json",
                {"target": args.name, "seconds": round(seconds, 3), "exit_code": code,
                 "commit": commit, "dirty": dirty})

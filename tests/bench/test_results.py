@@ -100,3 +100,16 @@ def test_timed_records_the_command_and_passes_its_exit_code(tmp_path):
     assert json.loads((tmp_path / "bad.json").read_text())["exit_code"] == 3
     assert timed(["--name", "x", "--dir", str(tmp_path), sys.executable]) == 2
     assert not (tmp_path / "x.json").exists()
+
+
+def test_timed_records_nothing_under_make_dry_run(tmp_path, monkeypatch):
+    import sys
+
+    from bench.timed import dry_run
+    from bench.timed import main as timed
+
+    assert dry_run("n --no-print-directory") and dry_run("kn -j2")
+    assert not dry_run("") and not dry_run("--no-print-directory") and not dry_run("k -j2")
+    monkeypatch.setenv("MAKEFLAGS", "n")
+    assert timed(["--name", "dry", "--dir", str(tmp_path), "--", sys.executable, "-c", ""]) == 0
+    assert not (tmp_path / "dry.json").exists()
