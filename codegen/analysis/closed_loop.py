@@ -30,6 +30,8 @@ LYAPUNOV_RESIDUAL_TOL = 1e-8
 # Physical quantities reported, in the order of Plant's z; the scale turns a z entry into SI units.
 QUANTITIES = ("body_acc_m_s2", "stroke_m", "tire_load_N", "force_N")
 LIMITED = QUANTITIES[1:]
+# The ratio of the optional road-holding requirement ([design] tire_load_rms_max_vs_passive).
+TIRE_LOAD_VS_PASSIVE = "rms:tire_load_vs_passive"
 
 
 @dataclass(frozen=True)
@@ -191,8 +193,10 @@ def passive_controller() -> ObserverController:
 class Scenarios:
     """The design scenarios every controller must pass (``[design]`` of the vehicle file).
 
-    Random road: ``rms_multiple · RMS ≤ limit`` for stroke, tyre load and force. Bump (Eq. 30):
-    ``peak ≤ limit`` for the same three.
+    Random road: ``rms_multiple · RMS ≤ limit`` for stroke, tyre load and force and, when
+    ``tire_load_vs_passive`` is set (``[design] tire_load_rms_max_vs_passive``), also
+    ``RMS(tyre load) ≤ tire_load_vs_passive · RMS(tyre load of the passive car)`` on the same car.
+    Bump (Eq. 30): ``peak ≤ limit`` for stroke, tyre load and force.
     """
 
     rms_multiple: float
@@ -201,6 +205,7 @@ class Scenarios:
     bump_speed: float
     bump_duration: float
     bump_step: float
+    tire_load_vs_passive: float | None = None
 
 
 @dataclass(frozen=True)
@@ -229,14 +234,21 @@ def limits(vehicle: Vehicle) -> dict[str, float]:
 
 
 def assess(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, scenarios: Scenarios,
-           with_bump: bool = True) -> Assessment:
+           with_bump: bool = True, passive_rms: dict[str, float] | None = None) -> Assessment:
     """Random-road RMS and (optionally) bump peaks of a controller, with limit ratios.
 
-    Ratios: ``rms:<q> = rms_multiple · RMS(q) / limit(q)`` and ``bump:<q> = peak(q) / limit(q)``.
+    Ratios: ``rms:<q> = rms_multiple · RMS(q) / limit(q)``, ``bump:<q> = peak(q) / limit(q)`` and,
+    with ``scenarios.tire_load_vs_passive = k``, ``rms:tire_load_vs_passive = RMS(load) /
+    (k · RMS_passive(load))`` (:data:`TIRE_LOAD_VS_PASSIVE`). ``passive_rms``: the passive car's
+    :func:`random_road_rms` on this plant when the caller has it (else it is computed).
     """
     rms = random_road_rms(plant, ctrl, vehicle)
     limit = limits(vehicle)
     ratios = {f"rms:{q}": scenarios.rms_multiple * rms[q] / limit[q] for q in LIMITED}
+    if scenarios.tire_load_vs_passive is not None:
+        passive = passive_rms or random_road_rms(plant, passive_controller(), vehicle)
+        ratios[TIRE_LOAD_VS_PASSIVE] = rms["tire_load_N"] / (
+            scenarios.tire_load_vs_passive * passive["tire_load_N"])
     bump = None
     if with_bump:
         bump = bump_peaks(plant, ctrl, vehicle, scenarios.bump_height, scenarios.bump_length,

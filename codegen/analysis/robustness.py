@@ -10,7 +10,9 @@ a controller must pass, in this order (the first failure is the reason it is ref
    still stable;
 3. **random road** — ``rms_multiple · RMS ≤ limit`` for stroke, dynamic tyre load (that car's own
    static load) and force, from the stationary covariance of the continuous loop (car, actuator
-   lag, Padé delay, the continuous controller; ``codegen.analysis.closed_loop.assess``);
+   lag, Padé delay, the continuous controller; ``codegen.analysis.closed_loop.assess``), and,
+   when the vehicle file asks for it (``[design] tire_load_rms_max_vs_passive = k``), RMS tyre
+   load ≤ k × that car's passive RMS tyre load (``rms:tire_load_vs_passive``);
 4. **disk margin** — ``min_ω |1 + L(e^{jωT})| ≥ disk_margin``, the sampled loop broken at the
    commanded force (delay and actuator inside L);
 5. **static stiffness** — under a payload Δm = ms − ms_nominal the sag ``Δm g / (ks − k0)``,
@@ -226,7 +228,7 @@ class Box:
         live = [i for i in order if stable(i)]
         for i in live:
             car = self.cars[i]
-            a = assess(car.plant, ctrl, car.vehicle, self.scenarios, False)
+            a = assess(car.plant, ctrl, car.vehicle, self.scenarios, False, car.passive.rms)
             rows[i].assessment, rows[i].passive_rms_body_acc = a, car.passive.rms["body_acc_m_s2"]
             worst, ratio = a.worst
             if ratio > 1.0 and fail("random_road", i, f"{worst} at {ratio:.3f} x limit"):

@@ -70,6 +70,10 @@ DESIGN_FIELDS: tuple[Field, ...] = (
     Field("design", "weight_max", 1.0, 1e6, default=100.0),
     Field("design", "search_min_step_decades", 0.0, 1.0, default=0.25),
     Field("design", "max_evaluations", 64.0, 10000.0, low_inclusive=True, default=200.0),
+    # A point on the comfort / road-holding front: RMS dynamic tyre load at most this multiple of
+    # the passive car's, on every car of the box. Absent (inf here, None in Vehicle.design): only
+    # the rms_multiple-sigma limit below the static load.
+    Field("design", "tire_load_rms_max_vs_passive", 0.0, 100.0, default=math.inf),
 )
 # [uncertainty]: the box of cars the controller must serve (docs/design.md, robustness). Absent:
 # the nominal car only. Tolerances are +- fractions of the nominal value.
@@ -276,6 +280,8 @@ def _design(path: Path, doc: dict[str, Any]) -> dict[str, Any]:
         raise _fail(path, "[design] max_evaluations", "must be an integer",
                     out["max_evaluations"])
     out["max_evaluations"] = int(out["max_evaluations"])
+    if math.isinf(out["tire_load_rms_max_vs_passive"]):
+        out["tire_load_rms_max_vs_passive"] = None
     crossing = out["bump_length_m"] / out["bump_speed_m_per_s"]
     if out["bump_duration_s"] <= crossing:
         raise _fail(path, "[design] bump_duration_s",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+from codegen.analysis.closed_loop import TIRE_LOAD_VS_PASSIVE
 from codegen.output.emit import q_format
 from codegen.pipeline import CONTROLLERS, LoopCheck, Result
 
@@ -125,6 +126,9 @@ def _worst(rows: list[dict]) -> dict:
     for q in ("rms:stroke_m", "rms:tire_load_N", "rms:force_N", "bump:stroke_m",
               "bump:tire_load_N", "bump:force_N"):
         out[q] = pick("limit_ratios", max, q)
+    # only when the vehicle file asks for it ([design] tire_load_rms_max_vs_passive)
+    if (vs_passive := pick("limit_ratios", max, TIRE_LOAD_VS_PASSIVE)) is not None:
+        out[TIRE_LOAD_VS_PASSIVE] = vs_passive
     return out
 
 

@@ -90,7 +90,8 @@ def _scenarios(vehicle: Vehicle) -> Scenarios:
     d = vehicle.design
     return Scenarios(rms_multiple=d["rms_multiple"], bump_height=d["bump_height_m"],
                      bump_length=d["bump_length_m"], bump_speed=d["bump_speed_m_per_s"],
-                     bump_duration=d["bump_duration_s"], bump_step=d["bump_step_s"])
+                     bump_duration=d["bump_duration_s"], bump_step=d["bump_step_s"],
+                     tire_load_vs_passive=d["tire_load_rms_max_vs_passive"])
 
 
 def _hinf_synthesiser(plant: Plant, rel_tol: float, body_acc_filter: StateSpaceFilter | None,
