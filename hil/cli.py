@@ -185,6 +185,9 @@ def parser() -> argparse.ArgumentParser:
     rob.add_argument("--bus-duration", type=_finite("positive"), default=robust.BUS_DURATION_S,
                      metavar="S", help="seconds per firmware run (default: %(default)s)")
     rob.add_argument("--bus-only", action="store_true", help=argparse.SUPPRESS)
+    # the firmware runs are in OUT/bus/ already: a --bus-only run in a VM that `python -m report`
+    # shares with its other bus work
+    rob.add_argument("--bus-done", action="store_true", help=argparse.SUPPRESS)
     rob.add_argument("--strict", action="store_true",
                      help="exit 3 also when C1 is unstable, diverges or breaks a limit anywhere")
     rob.add_argument("--out", type=Path, default=BUILD / "hil" / "robust", metavar="DIR",
@@ -472,7 +475,8 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
         return 0
     for name in ("summary.json", "robust.png"):
         (args.out / name).unlink(missing_ok=True)
-    shutil.rmtree(bus_dir, ignore_errors=True)
+    if not args.bus_done:
+        shutil.rmtree(bus_dir, ignore_errors=True)
 
     def progress(done: int, total: int, car) -> None:
         print(f"robust: {done}/{total} {car.kind} {car.variant.name}", file=sys.stderr,
@@ -483,11 +487,12 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
                              seed=args.seed, progress=progress)
     bus = []
     if bus_cars:
-        iface, code = _resolve_bus(args, True, [*argv, "--bus-only"])
-        if code is not None and code != 0:
-            raise RuntimeError(f"the firmware runs in the VM failed (exit {code})")
-        if iface is not None:
-            _robust_bus(args, vehicle, design, bus_cars, iface, bus_dir)
+        if not args.bus_done:
+            iface, code = _resolve_bus(args, True, [*argv, "--bus-only"])
+            if code is not None and code != 0:
+                raise RuntimeError(f"the firmware runs in the VM failed (exit {code})")
+            if iface is not None:
+                _robust_bus(args, vehicle, design, bus_cars, iface, bus_dir)
         float_link = design.link("float")
         for k, car in enumerate(bus_cars):
             path = bus_dir / f"{k:02d}" / "metrics.json"

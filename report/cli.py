@@ -32,7 +32,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=REPO / "docs" / "results.md", metavar="FILE")
     p.add_argument("--readme", type=Path, default=REPO / "README.md", metavar="FILE")
     p.add_argument("--bus", choices=("auto", "none"), default="auto",
-                   help="auto: re-run stale firmware headline runs over CAN (one VM); none: never")
+                   help="auto: re-make stale firmware headline runs, `hil robust` and `hil "
+                        "faults` (their bus parts in one VM); none: never")
     p.add_argument("--quick", action="store_true",
                    help="short runs and small sweeps (smoke tests; not for the committed report)")
     p.add_argument("--check", action="store_true",
@@ -58,11 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise sources.SourceError(f"{summary_path}: vehicle_sha256: made from another "
                                       f"vehicle file than {vehicle.path}")
         # --quick runs are shorter than the bench's: a firmware run could never match them
-        rerun = None if args.bus == "none" or args.quick else [
-            sys.executable, "-m", "hil", "demo", "--controllers", "firmware", "--no-plots",
-            "--bus", "auto", "--vehicle", str(args.vehicle), "--design", str(args.design)]
         inputs = compose.Inputs(vehicle, design, json.loads(Path(args.design).read_text()),
-                                summary, summary_path, args.build_dir, rerun,
+                                summary, summary_path, args.build_dir, Path(args.design),
+                                args.bus != "none" and not args.quick,
                                 compose.QUICK if args.quick else compose.Settings())
         digest = provenance.inputs_sha256(args.vehicle)
         out, readme = compose.write(inputs, args.out, args.readme, digest)

@@ -21,16 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.files import write_text_atomic
+from codegen.files import write_json, write_text_atomic
 from codegen.inputs.vehicle import Vehicle
 from codegen.model.quarter_car import quarter_car
 from codegen.model.variants import Variant
+from hil.can import fault_matrix
 from hil.sim.controllers import Design
 from hil.sim.metrics import body_acc_psd
 from hil.sim.road import RandomProfile
 from hil.sim.scenarios import ACCEL_A, ACCEL_V0
-from report import figures, frequency, paper, provenance, sims, sources, tradeoff
-from report.tables import json_view, num, pct, robustness_view, table
+from report import campaigns, figures, frequency, paper, provenance, sims, sources, tradeoff
+from report.tables import json_view, num, pct, robust_bench_view, robustness_view, table
 
 NAMES = ("passive", "c1", "c2", "lqg")
 TITLES = {"passive": "passive", "c1": "C1, H∞ (this tool)", "c2": "C2, frequency-weighted H∞",
@@ -41,6 +42,7 @@ PAPER_MODELS = {"model 1: ms +40 %, ks +10 %": (0.4, 0.1),
                 "model 2: ms −40 %, ks −10 %": (-0.4, -0.1)}
 FIGURE_DIR = "results"
 PSD_FIGURES = {"class-c-accel": 14, "class-b-accel": 15}  # the paper's figure numbers
+CAR_BOUNDS = Path("report") / "car_bounds.json"  # under build/
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,8 @@ class Inputs:
     summary: dict
     summary_path: Path
     build: Path
-    bus_rerun: list[str] | None
+    design_path: Path
+    bus: bool                             # may the bus be used (headline runs, campaigns)
     settings: Settings = field(default_factory=Settings)
 
 
@@ -115,6 +118,9 @@ class Computed:
     psd: dict[str, dict[str, sims.Run]]
     external: dict
     vs_passive: list[tuple[float, float, float | None]]
+    campaigns: dict[str, str]
+    car_bounds: list[tradeoff.CarBound]
+    car_bounds_path: Path
 
 
 def compute(inp: Inputs, fig_dir: Path) -> Computed:
@@ -129,8 +135,10 @@ def compute(inp: Inputs, fig_dir: Path) -> Computed:
     values = {name: {n: dict(zip(("rms", "peak"), run.summary(n), strict=True)) for n in NAMES}
               for name, run in bench.items()}
     durations = {name: run.t.size * v.dt for name, run in bench.items()}
-    firmware = sources.firmware_runs(inp.build, {k: values[k]["c1"]["rms"] for k in bench},
-                                     v.sha256, durations, inp.bus_rerun)
+    work = campaigns.bring_up_to_date(inp.build, v, d, inp.design_path,
+                                      {k: values[k]["c1"]["rms"] for k in bench}, durations,
+                                      inp.bus)
+    firmware = work.firmware
     for name, doc in firmware.metrics.items():
         values[name]["c1"] = {"rms": doc["rms"], "peak": doc["peak"]}
 
@@ -187,8 +195,51 @@ def compute(inp: Inputs, fig_dir: Path) -> Computed:
             "designs": {n: (gain * linear[n]["rms"][q], linear[n]["rms"]["body_acc_m_s2"])
                         for n in NAMES}})
     figs["pareto"] = figures.pareto(fig_dir / "tradeoff-pareto.png", panels, labels)
+    external = sources.external(inp.build)
+    per_car = tradeoff.car_bounds(v, multiple, v.design["tire_load_rms_max_vs_passive"])
+    bounds_path = inp.build / CAR_BOUNDS
+    write_json(bounds_path, car_bounds_json(v, multiple, per_car, external["robustness"][1]))
     return Computed(linear, bench, firmware, values, figs, bound, family, fronts, psd,
-                    sources.external(inp.build), vs_passive)
+                    external, vs_passive, work.campaigns, per_car, bounds_path)
+
+
+def car_bounds_json(v: Vehicle, multiple: float, per_car: list[tradeoff.CarBound],
+                    robustness: dict | None) -> dict:
+    """build/report/car_bounds.json: per car of the box the bound, passive and, from
+    robustness.json when present, each design's RMS body acceleration (linear model)."""
+    designs = _robustness_rms(robustness)
+    cars = []
+    for cb in per_car:
+        acc = cb.bound.rms_body_acc
+        passive = cb.passive_rms["body_acc_m_s2"]
+        row = {"car": cb.car, "bound_rms_body_acc_m_s2": acc,
+               "passive_rms_body_acc_m_s2": passive, "bound_vs_passive": acc / passive,
+               "multipliers": cb.bound.multipliers,
+               "tire_load_limit_scale": cb.bound.limit_scale[1],
+               "designs_rms_body_acc_m_s2": {n: r[cb.car] for n, r in designs.items()
+                                             if cb.car in r}}
+        if cb.car in designs.get("c1", {}):
+            row["c1_vs_bound"] = designs["c1"][cb.car] / acc
+        cars.append(row)
+    return {"vehicle_sha256": v.sha256, "road": {"class": v.design_class,
+                                                 "speed_m_per_s": v.design_speed},
+            "rms_multiple": multiple,
+            "tire_load_rms_max_vs_passive": v.design["tire_load_rms_max_vs_passive"],
+            "method": "report.tradeoff.car_bounds: Lagrange-dual lower bound on RMS body "
+                      "acceleration, each car's own plant and limits (docs/results.md, Sections "
+                      "4 and 5)",
+            "cars": cars}
+
+
+def _robustness_rms(doc: dict | None) -> dict[str, dict[str, float]]:
+    """{design: {car: RMS body acc.}} from robustness.json (empty when absent or unknown)."""
+    out: dict[str, dict[str, float]] = {}
+    try:
+        for name, d in (doc or {})["designs"].items():
+            out[name] = {c["car"]: c["rms"]["body_acc_m_s2"] for c in d["cars"] if "rms" in c}
+    except (KeyError, TypeError, AttributeError):
+        return {}
+    return out
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -393,6 +444,11 @@ def section_tradeoff(inp: Inputs, c: Computed, base: Path) -> str:
     acc_passive = lin["passive"]["rms"]["body_acc_m_s2"]
     vs_rows = [[f"{k:g}", num(cap), num(least), pct(least, acc_passive) if least else "–"]
                for k, cap, least in c.vs_passive]
+    k_file = v.design["tire_load_rms_max_vs_passive"]
+    cap = ("this file does not set it" if k_file is None else
+           f"this file sets k = {k_file:g}, and C1 has RMS tyre load "
+           f"{lin['c1']['rms']['tire_load_N'] / lin['passive']['rms']['tire_load_N']:.2f} × "
+           "passive on the nominal car")
     return f"""## 3. The trade-off: comfort against road holding and stroke
 
 ![Pareto fronts]({_rel(c.figures['pareto'], base)})
@@ -413,9 +469,13 @@ comfort is bought with road holding: the bound falls as the tyre-load cap is rel
 vehicle file that wants more road holding asks for a point further left. The default (the
 {m:g}σ dynamic tyre load below the static load, the paper's Eq. 28 constraint judged on
 {m:g}·RMS) keeps the wheel on the ground {100 * on_ground:.2f} % of the time on a Gaussian road;
-a designer who wants the tyre-load RMS no more than a multiple of passive pays at least this
-much comfort (the bound with that cap; the file's own limit still holds, so past it nothing
-changes):
+a designer who wants the tyre-load RMS no more than a multiple k of passive asks for it with
+`[design] tire_load_rms_max_vs_passive = k` (absent by default: the {m:g}σ limit is physical and
+holds for every car, a cap relative to passive is a preference between comfort and road holding
+only the vehicle's owner can set; {cap}). The search then holds it on every car of the box, each
+against its own passive figure, and `make regen` fails naming `rms:tire_load_vs_passive` when no
+design meets it. It costs at least this much comfort on the nominal car (the bound with that cap;
+the file's own limit still holds, so past it nothing changes):
 
 {table(["tyre-load RMS ≤ (× passive)", "cap (N)", "least RMS body acc. (m/s²)",
         "vs passive"], vs_rows)}
@@ -470,23 +530,86 @@ can beat it. The README now shows the bound above as its own row and LQG as a de
 """
 
 
-def section_external(c: Computed) -> str:
-    """Section 5: robustness and faults, from the summaries other commands write."""
+def vertex_table(c: Computed) -> str:
+    """Per car of the box: passive, the designs (robustness.json, linear model) and the bound."""
+    designs = _robustness_rms(c.external["robustness"][1])
+    rows = []
+    for cb in c.car_bounds:
+        acc, passive = cb.bound.rms_body_acc, cb.passive_rms["body_acc_m_s2"]
+        c1 = designs.get("c1", {}).get(cb.car)
+        rows.append([cb.car, num(passive)] + [num(designs.get(n, {}).get(cb.car))
+                                             for n in ("c1", "c2", "lqg")]
+                    + [num(acc), f"{acc / passive:.3f}", f"{c1 / acc:.3f}" if c1 else "–",
+                       f"{c1 / passive:.3f}" if c1 else "–"])
+    return table(["car", "passive RMS body acc. (m/s²)", "C1", "C2", "LQG", "bound (m/s²)",
+                  "bound / passive", "C1 / bound", "C1 / passive"], rows)
+
+
+def section_external(inp: Inputs, c: Computed) -> str:
+    """Section 5: robustness and faults; the campaigns are (re)made by `make report` itself."""
+    v = inp.vehicle
+    m = float(v.design["rms_multiple"])
     parts = ["## 5. Robustness and faults",
-             "These summaries are written by their own commands; `make report` includes whichever "
-             "is present in build/ and does not run the bus campaigns itself (each boots the VM "
-             "for minutes). Re-run `make report` after them."]
-    titles = {"robustness": "Robustness of the design over the uncertainty box (linear model)",
-              "robust_bench": "Robustness on the bench (firmware over CAN)",
-              "faults": "Fault matrix (firmware over CAN)"}
-    for key, (rel, doc, command) in c.external.items():
+             "`make report` makes what this section shows: the box check of the design "
+             "(`build/codegen/robustness.json`, `make design-json`), `python -m hil robust` "
+             "(`make robust`) and `python -m hil faults` (`make faults`). Their bus parts and the "
+             "headline firmware runs of Section 1 share one VM boot (`report/campaigns.py`); a "
+             "campaign is re-run only when its inputs (vehicle file, design.json, ECU binary, "
+             "bench sources) changed. " + " ".join(
+                 f"`{k}`: {how}." for k, how in c.campaigns.items())]
+    rob = c.external["robustness"][1]
+    parts.append("### Robustness of the design over the uncertainty box (linear model)")
+    if rob is None:
+        parts.append("Not present: `build/codegen/robustness.json` is made by `make design-json`.")
+    else:
+        parts.append(f"From `build/codegen/robustness.json` (made by `make design-json`):\n\n"
+                     f"{robustness_view(rob, per_car=False)}")
+    worst = max(c.car_bounds, key=lambda cb: cb.bound.rms_body_acc
+                / cb.passive_rms["body_acc_m_s2"])
+    ratio = worst.bound.rms_body_acc / worst.passive_rms["body_acc_m_s2"]
+    nominal = c.car_bounds[0]
+    parts.append(f"""**What any controller can reach on each car.** The lower bound of Section 4
+computed on every car of the box, with that car's own plant and limits ({m:g}·RMS of stroke,
+force and dynamic tyre load within their limits, the tyre load against that car's own static load
+(ms + mu) g{", and the file's tyre-load cap relative to that car's passive" if
+v.design["tire_load_rms_max_vs_passive"] is not None else ""}): no controller that meets those
+limits on a car — fixed, scheduled by payload, or otherwise — goes below that car's bound. The
+designs are the linear figures of robustness.json (with the actuator and the delay; they can only
+lose by them). On the nominal car the bound is {nominal.bound.rms_body_acc / nominal.passive_rms[
+'body_acc_m_s2']:.3f} × passive; on '{worst.car}' it is {ratio:.3f} × passive, so a target such as
+"≤ 0.70 × passive on every car" is {"out of reach for any controller" if ratio > 0.70 else
+"not excluded by the bound"}. The figures are in `build/{_rel(c.car_bounds_path, inp.build)}`;
+`tests/report/test_car_bounds.py` checks that no design of robustness.json goes below its car's
+bound.
+
+{vertex_table(c)}""")
+    titles = {"robust_bench": "Robustness on the bench (`python -m hil robust`: in process on "
+                              "every car, the firmware over CAN on a subset)",
+              "faults": "Fault matrix (`python -m hil faults`: the firmware over CAN)"}
+    for key in ("robust_bench", "faults"):
+        rel, doc, command = c.external[key]
         parts.append(f"### {titles[key]}")
         if doc is None:
-            parts.append(f"Not present: `build/{rel}` is made by `{command}`.")
-        else:
-            view = robustness_view(doc) if key == "robustness" else json_view(doc)
-            parts.append(f"From `build/{rel}` (made by `{command}`):\n\n{view}")
+            parts.append(f"Not present: `build/{rel}` is made by `{command}` "
+                         f"({c.campaigns.get(CAMPAIGN_OF[key], '')}).")
+            continue
+        view = robust_bench_view(doc) if key == "robust_bench" else _faults_view(doc)
+        parts.append(f"From `build/{rel}` (`{command}`):\n\n{view}")
     return "\n\n".join(parts) + "\n"
+
+
+CAMPAIGN_OF = {"robust_bench": "robust", "faults": "faults"}
+
+
+def _faults_view(doc: dict) -> str:
+    """The fault matrix's own Markdown table (``hil.can.fault_matrix.format_table``) and its
+    count; a layout it does not read: :func:`json_view`."""
+    try:
+        return (f"{doc['kinds_passed']} of {doc['kinds_tried']} kinds passed "
+                f"({len(doc['informational'])} informational), `{doc['scenario']}`, seed "
+                f"{doc['seed']}, ECU {doc['ecu_mode']}.\n\n" + fault_matrix.format_table(doc))
+    except (KeyError, TypeError, AttributeError):
+        return json_view(doc)
 
 
 def readme_table(inp: Inputs, c: Computed) -> str:
@@ -540,9 +663,10 @@ def readme_table(inp: Inputs, c: Computed) -> str:
 def closing_note(inp: Inputs, c: Computed) -> str:
     """Which command produced each section."""
     v = inp.vehicle
-    ext = ", ".join(f"`{k}`: {'present' if doc is not None else 'absent'}"
-                    for k, (_, doc, _) in c.external.items())
+    ext = "; ".join(f"`{k}`: {how}" for k, how in c.campaigns.items())
     firmware = c.firmware.how + (f"; {c.firmware.problem}" if c.firmware.problem else "")
+    k = v.design["tire_load_rms_max_vs_passive"]
+    cap = "this file: not set, the default" if k is None else f"this file: k = {k:g}"
     rows = [
         ["1. Tables 3–4", "`make report` (`python -m report`): linear figures from "
          f"`build/codegen/summary.json` (`make design-json "
@@ -555,8 +679,11 @@ def closing_note(inp: Inputs, c: Computed) -> str:
          "(`report/tradeoff.py`)"],
         ["4. Lower bound", "`make report` (`report/tradeoff.py`); the check on other vehicles "
          "and speeds: `pytest tests/report/test_bound.py`"],
-        ["5. Robustness and faults", "`make design-json`, `make robust`, `make faults` write the "
-         f"summaries, `make report` includes them ({ext})"],
+        ["5. Robustness and faults", "`make report`: the box check from "
+         "`build/codegen/robustness.json` (`make design-json`), `python -m hil robust` and "
+         "`python -m hil faults` (bus parts in the one VM of the report's bus work, "
+         "`report/campaigns.py`), per-car bounds (`report/tradeoff.py`, "
+         f"`build/{_rel(c.car_bounds_path, inp.build)}`); {ext}"],
         ["6. README table", "`make report` writes it between the markers in README.md; "
          "`make report-check` (part of `make test`) fails when it or this file is stale"],
     ]
@@ -565,10 +692,9 @@ def closing_note(inp: Inputs, c: Computed) -> str:
 {table(["section", "produced by"], rows)}
 
 A point on the trade-off from the vehicle file: the search holds
-{v.design['rms_multiple']:g}·RMS of the dynamic tyre load below the static load (the default, for
-the reason in Section 3). A cap on the tyre-load RMS relative to passive is the same constraint with
-the limit scaled; Section 3 prices it with the bound before a design is run. The design search does
-not take such a cap from the vehicle file yet.
+{v.design['rms_multiple']:g}·RMS of the dynamic tyre load below the static load and, with
+`[design] tire_load_rms_max_vs_passive = k`, RMS tyre load ≤ k × passive on every car of the box
+({cap}). Section 3 prices a cap with the bound before a design is run.
 """
 
 
@@ -588,7 +714,7 @@ def document(inp: Inputs, c: Computed, out: Path, digest: str) -> str:
         section_figures(inp, c, base).strip(),
         section_tradeoff(inp, c, base).strip(),
         section_bound(inp, c).strip(),
-        section_external(c).strip(),
+        section_external(inp, c).strip(),
         "## 6. The README results table\n\nREADME.md shows this block between its markers; "
         "`make report` writes both, `make report-check` compares them.\n\n" + block,
         closing_note(inp, c).strip(),

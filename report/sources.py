@@ -6,15 +6,14 @@ from build/hil/ when they belong to the current design: the firmware computes ex
 in-process fixed-point model computes (the bench's bit-exactness contract), so a run of the
 current tables on the same road and noise has the same RMS values as the report's own fixed-point
 run, to rounding of the sums. A run that differs is stale (other tables, vehicle or bench) and is
-made again with ``python -m hil demo --controllers firmware`` (both scenarios in one VM).
+made again with ``python -m hil demo --controllers firmware`` (``report.campaigns``: both
+scenarios in the one VM the report's other bus work uses).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,8 +22,8 @@ SAME_RUN_REL_TOL = 1e-9
 # Other commands' results the report includes when present; what makes each, and its cost.
 EXTERNAL = {
     "robustness": ("codegen/robustness.json", "make design-json (python -m codegen)"),
-    "robust_bench": ("hil/robust/summary.json", "make robust (bus runs in the VM, minutes)"),
-    "faults": ("hil/faults/summary.json", "make faults (bus runs in the VM, minutes)"),
+    "robust_bench": ("hil/robust/summary.json", "python -m hil robust (make robust)"),
+    "faults": ("hil/faults/summary.json", "python -m hil faults (make faults)"),
 }
 
 
@@ -88,43 +87,37 @@ def _matches(doc: dict, reference: dict[str, float], vehicle_sha: str,
     return None
 
 
-def firmware_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_sha: str,
-                  durations: dict[str, float], rerun: list[str] | None) -> FirmwareRuns:
-    """The headline firmware runs: reused when current, else re-run once with ``rerun`` (argv of
-    ``python -m hil demo ...``; None: never run the bus, report what is missing)."""
-    def look() -> tuple[dict[str, dict], dict[str, str]]:
-        found, why = {}, {}
-        for name in HEADLINE:
-            path = build / "hil" / name / "metrics.json"
-            shown = f"build/hil/{name}/metrics.json"
-            if not path.exists():
-                why[name] = f"{shown}: not present"
-                continue
-            reason = _matches(read_json(path, "firmware run"), reference[name], vehicle_sha,
-                              durations[name])
-            if reason is None:
-                found[name] = read_json(path, "firmware run")
-            else:
-                why[name] = f"{shown}: {reason}"
-        return found, why
+CURRENT = ("the firmware over CAN, build/hil/{class-b-30,bump}/metrics.json (`python -m hil demo "
+           "--controllers firmware`), checked bit-identical in RMS to the fixed-point model")
 
+
+def headline_runs(build: Path, reference: dict[str, dict[str, float]], vehicle_sha: str,
+                  durations: dict[str, float]) -> tuple[dict[str, dict], dict[str, str]]:
+    """({scenario: metrics.json} of the current headline firmware runs, {scenario: why a run is
+    missing or stale})."""
+    found, why = {}, {}
+    for name in HEADLINE:
+        path = build / "hil" / name / "metrics.json"
+        shown = f"build/hil/{name}/metrics.json"
+        if not path.exists():
+            why[name] = f"{shown}: not present"
+            continue
+        doc = read_json(path, "firmware run")
+        reason = _matches(doc, reference[name], vehicle_sha, durations[name])
+        if reason is None:
+            found[name] = doc
+        else:
+            why[name] = f"{shown}: {reason}"
+    return found, why
+
+
+def firmware_runs(found: dict[str, dict], why: dict[str, str], how: str | None) -> FirmwareRuns:
+    """The headline runs as the report shows them; ``how``: why they are missing when they are
+    (None: not run because the bus was not to be used)."""
     # the same words whether the runs were reused or re-made: the document must not depend on it
-    current = ("the firmware over CAN, build/hil/{class-b-30,bump}/metrics.json (`python -m hil "
-               "demo --controllers firmware`), checked bit-identical in RMS to the fixed-point "
-               "model")
-    found, why = look()
     if not why:
-        return FirmwareRuns(found, current)
-    if rerun is None:
-        return FirmwareRuns(found, "not run (--bus none)", "; ".join(why.values()))
-    print("report: firmware runs over CAN: " + "; ".join(why.values()) + f"\n  running: "
-          f"{' '.join(rerun)}", file=sys.stderr, flush=True)
-    proc = subprocess.run(rerun, check=False)
-    found, why = look()
-    if why:
-        return FirmwareRuns(found, "`python -m hil demo --controllers firmware` failed",
-                            f"exit {proc.returncode}; " + "; ".join(why.values()))
-    return FirmwareRuns(found, current)
+        return FirmwareRuns(found, CURRENT)
+    return FirmwareRuns(found, how or "not run (--bus none)", "; ".join(why.values()))
 
 
 def external(build: Path) -> dict[str, tuple[str, dict | None, str]]:

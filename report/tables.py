@@ -90,10 +90,10 @@ def json_view(doc: dict) -> str:
     return "\n\n".join((["\n".join(scalars)] if scalars else []) + parts)
 
 
-def robustness_view(doc: dict) -> str:
+def robustness_view(doc: dict, per_car: bool = True) -> str:
     """build/codegen/robustness.json: per design whether it meets every requirement on every car
-    of the box and its worst car for each figure, then the firmware design (C1) car by car.
-    A layout this does not know falls back to :func:`json_view`."""
+    of the box and its worst car for each figure, then (``per_car``) the firmware design (C1)
+    car by car. A layout this does not know falls back to :func:`json_view`."""
     try:
         designs = doc["designs"]
         figures = list(next(iter(designs.values()))["worst"])
@@ -107,7 +107,7 @@ def robustness_view(doc: dict) -> str:
             rows.append(cells)
         out = table(["design", "meets all"] + [f"worst {f}" for f in figures]
                     + ["first failure"], rows)
-        cars = designs.get("c1", {}).get("cars", [])
+        cars = designs.get("c1", {}).get("cars", []) if per_car else []
         if cars:
             out += "\n\nC1, car by car:\n\n" + rows_table(
                 [(str(c.get("car", i)), {k: v for k, v in c.items() if k != "car"})
@@ -115,4 +115,57 @@ def robustness_view(doc: dict) -> str:
         extra = {k: v for k, v in doc.items() if k != "designs"}
         return json_view(extra) + "\n\n" + out
     except (KeyError, TypeError, AttributeError, StopIteration):
+        return json_view(doc)
+
+
+def robust_bench_view(doc: dict) -> str:
+    """build/hil/robust/summary.json (``python -m hil robust``): the verdict per controller, RMS
+    body acceleration per car and controller on the random road (its ratio to passive on that
+    car and the worst limit ratio over every scenario; ``!`` an unstable loop), then the firmware
+    runs over CAN against the float design. A layout this does not know: :func:`json_view`."""
+    try:
+        names = list(doc["controllers"])
+        road = next((s for s in doc["scenarios"] if not s.startswith(("bump", "speed-bump"))),
+                    doc["scenarios"][0])
+        verdicts = [[n, "yes" if v["robust"] else "no", f"{len(v['unstable'])}",
+                     f"{len(v['diverged_runs'])}", f"{len(v['limits_broken'])}",
+                     _cell(v["worst_rms_ratio_to_passive"])]
+                    for n, v in doc["verdict"].items()]
+        total = len(doc["cars"])
+        out = [f"{total} cars, `{'`, `'.join(doc['scenarios'])}` ({_cell(doc['duration_s'])} s "
+               f"on the random road), plant {doc['plant']}, actuator "
+               f"{_cell(doc['actuator']['bandwidth_hz'])} Hz with "
+               f"{doc['actuator']['delay_samples']} samples of delay, seed {doc['seed']}.",
+               table(["controller", "robust", f"unstable (of {total})", "diverged runs",
+                      "limits broken", "worst RMS acc. / passive (random road)"], verdicts)]
+        rows = []
+        for car in doc["cars"]:
+            cells = [car["name"]]
+            for n in names:
+                entry = car["controllers"][n]
+                run = entry["scenarios"][road]
+                worst = max((max(r["limit_ratios"].values()) for r in entry["scenarios"].values()
+                             if r["finite"]), default=None)
+                ratio = run.get("ratio_to_passive")
+                acc = (num(run["rms_body_acc"]) if run["finite"] else "diverged")
+                cells.append(acc + (f" ({ratio:.2f})" if ratio is not None else "")
+                             + f" [{_cell(worst)}]" + ("" if entry["stable"] else " !"))
+            rows.append(cells)
+        out.append(f"RMS body acc. on `{road}` (m/s²), (its ratio to passive on that car), "
+                   "[the worst limit ratio over every scenario: 3·RMS or peak over the limit], "
+                   "! unstable loop:\n\n" + table(["car", *names], rows))
+        bus = doc["bus"]
+        runs = [[b["name"], num(b["spectral_radius"], 6), num(b["rms_body_acc"], 4),
+                 num(b["float_rms_body_acc"], 4),
+                 "–" if b["rel_err"] is None else f"{100 * b['rel_err']:.4f} %",
+                 "yes" if b["within_1pct"] else "no"] for b in bus["runs"]]
+        if runs:
+            out.append(f"Firmware over CAN (`{bus['scenario']}`, {_cell(bus['duration_s'])} s "
+                       f"each, cars: {bus['choice']}), against the float design on the same car "
+                       "and road:\n\n" + table(["car", "ρ", "RMS acc. firmware (m/s²)", "float",
+                                                "rel. error", "within 1 %"], runs))
+        else:
+            out.append(f"No firmware runs over CAN (cars: {bus['choice']}).")
+        return "\n\n".join(out)
+    except (KeyError, TypeError, AttributeError, StopIteration, IndexError, ValueError):
         return json_view(doc)

@@ -15,6 +15,10 @@ implementability, the uncertainty box), so none can go below it. ``codegen.synth
 maximises g over λ; here g is re-evaluated at that λ with the limits exactly as stated (the solver
 tightens them slightly), which keeps the inequality rigorous.
 
+Per car. The same bound on each car of the uncertainty box (``car_bounds``: that car's plant,
+its own static load as the tyre-load limit) is what any controller — fixed, scheduled by payload
+or otherwise — can at best reach on that car.
+
 The Pareto fronts are the same bound with one limit swept (``limit_scale``): the least RMS body
 acceleration any controller can reach at each tyre-load (or stroke) RMS. The weight search's own
 family (H∞ central controllers over a grid of z2 weights at C1's γ back-off) is traced beside it.
@@ -28,9 +32,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.analysis.closed_loop import closed_loop, lyapunov_rms, random_road_rms
+from codegen.analysis.closed_loop import (
+    closed_loop,
+    lyapunov_rms,
+    passive_controller,
+    random_road_rms,
+)
 from codegen.inputs.vehicle import Vehicle
-from codegen.model.quarter_car import Plant
+from codegen.model.quarter_car import Plant, quarter_car
+from codegen.model.variants import box
 from codegen.synthesis.hinf import Infeasible, SynthesisError, central_controller, gamma_optimal
 from codegen.synthesis.lqg import lqg_bound
 from codegen.synthesis.weights import WEIGHT_NAMES, weighted_plant
@@ -41,6 +51,10 @@ GRID_DECADES = (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0)   # log10 of each z2 weight in 
 # only binds well below the file's (the designs use about a third of it)
 FRONT_SCALES = tuple(float(x) for x in np.geomspace(0.35, 1.6, 14))
 STROKE_FRONT_SCALES = tuple(float(x) for x in np.geomspace(0.12, 1.0, 14))
+
+
+# limit scales tried in turn for the multipliers (1: as stated)
+RETRY_TIGHTENING = (1.0, 1.0 - 1e-4, 1.0 - 1e-3)
 
 
 @dataclass(frozen=True)
@@ -56,18 +70,58 @@ def dual_bound(plant: Plant, rms_multiple: float,
                limit_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Bound:
     """The lower bound √g(λ*) of the module docstring for the given limit scales.
 
+    When the dual solver stops with its controller a hair over a limit (it then refuses), λ is
+    taken from the same problem with the limits tightened by :data:`RETRY_TIGHTENING`: g is
+    still evaluated with the limits as stated, so the bound stays rigorous, only a little less
+    tight.
+
     Raises
     ------
     SynthesisError
-        The dual solver failed (``codegen.synthesis.lqg.lqg_bound``).
+        The dual solver failed (``codegen.synthesis.lqg.lqg_bound``) at every tightening.
     """
-    best = lqg_bound(plant, rms_multiple, "dual bound", lambda _m: None, limit_scale)
+    for k, shrink in enumerate(RETRY_TIGHTENING):
+        try:
+            best = lqg_bound(plant, rms_multiple, "dual bound", lambda _m: None,
+                             tuple(shrink * x for x in limit_scale))
+            break
+        except SynthesisError:
+            if k == len(RETRY_TIGHTENING) - 1:
+                raise
     lam = np.array([best.multipliers[k] for k in WEIGHT_NAMES])
     loop = closed_loop(plant, best.controller)
     var = lyapunov_rms(loop.A, loop.B, loop.C, "dual bound") ** 2
     c = (np.asarray(limit_scale, float) / rms_multiple) ** 2
     g = float(var[0] + lam @ (var[1:] - c))
     return Bound(math.sqrt(max(g, 0.0)), best.multipliers, tuple(limit_scale))
+
+
+@dataclass(frozen=True)
+class CarBound:
+    """The bound on one car of the uncertainty box, with that car's passive random-road RMS."""
+
+    car: str
+    bound: Bound
+    passive_rms: dict[str, float]
+
+
+def car_bounds(vehicle: Vehicle, rms_multiple: float,
+               tire_load_vs_passive: float | None = None) -> list[CarBound]:
+    """:func:`dual_bound` on every car of ``codegen.model.variants.box``: its own plant, its own
+    static load as the tyre-load limit and, with ``tire_load_vs_passive = k``, the tyre-load RMS
+    also capped at k × that car's passive RMS (the tighter of the two). No controller, fixed or
+    scheduled by payload, meeting those limits on a car reaches below that car's bound.
+    """
+    out = []
+    for variant in box(vehicle):
+        car = variant.vehicle(vehicle)
+        plant = quarter_car(car, car.design_class, car.design_speed)
+        passive = random_road_rms(plant, passive_controller(), car)
+        scale = 1.0 if tire_load_vs_passive is None else min(
+            tire_load_vs_passive * passive["tire_load_N"] * rms_multiple / car.static_load, 1.0)
+        out.append(CarBound(variant.name, dual_bound(plant, rms_multiple, (1.0, scale, 1.0)),
+                            passive))
+    return out
 
 
 @dataclass(frozen=True)

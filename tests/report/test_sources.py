@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import pytest
 
@@ -21,9 +20,10 @@ def _write(build, name, **change):
     (build / "hil" / name / "metrics.json").write_text(json.dumps(doc))
 
 
-def _runs(build, rerun=None):
-    return sources.firmware_runs(build, {k: REF for k in sources.HEADLINE}, SHA,
-                                 {k: 20.0 for k in sources.HEADLINE}, rerun)
+def _runs(build):
+    found, why = sources.headline_runs(build, {k: REF for k in sources.HEADLINE}, SHA,
+                                       {k: 20.0 for k in sources.HEADLINE})
+    return sources.firmware_runs(found, why, None)
 
 
 def test_current_runs_are_reused(tmp_path):
@@ -40,18 +40,16 @@ def test_current_runs_are_reused(tmp_path):
     ({"rms": {"body_acc": REF["body_acc"] * (1 + 1e-6), "susp_defl": REF["susp_defl"]}},
      "differs from the current fixed-point model"),
 ])
-def test_stale_runs_are_named_and_rerun(tmp_path, change, reason):
+def test_stale_runs_are_named(tmp_path, change, reason):
     _write(tmp_path, "class-b-30", **change)
     _write(tmp_path, "bump")
-    marker = tmp_path / "ran"
-    runs = _runs(tmp_path, [sys.executable, "-c", f"open({str(marker)!r}, 'w')"])
-    assert marker.exists()                       # the bus command was run once
+    runs = _runs(tmp_path)
     assert "class-b-30" not in runs.metrics and "bump" in runs.metrics
     assert reason in runs.problem and "build/hil/class-b-30/metrics.json" in runs.problem
 
 
 def test_no_bus_means_no_rerun(tmp_path):
-    runs = _runs(tmp_path, None)
+    runs = _runs(tmp_path)
     assert runs.metrics == {} and "not present" in runs.problem and "--bus none" in runs.how
 
 
