@@ -9,7 +9,9 @@ Sections (the closing note of the document lists each with the command that made
    frequency responses (``report.frequency``).
 3. The trade-off: the lower-bound fronts and the weight family (``report.tradeoff``).
 4. The lower bound and the check that no design beats it.
-5. Robustness and faults from the summaries other commands write (``report.sources``).
+5. Robustness and faults: codegen's box check, ``python -m hil robust`` and ``python -m hil
+   faults`` (re-made when stale, their bus parts in the one VM of ``report.campaigns``), and the
+   lower bound on every car of the box (``report.tradeoff.car_bounds``).
 6. The README results table, generated here (``report.provenance``).
 """
 

@@ -8,8 +8,8 @@ The inputs are the repository files the numbers depend on: the vehicle file, the
 committed controller tables (firmware/generated/, which ``make regen-check`` keeps equal to the
 design), the design, bench-simulation and report code, and the pinned Python packages. Nothing
 under build/ is hashed, so the check needs no computation and runs on a fresh clone; the
-robustness and fault summaries the report reads from build/ are listed in its closing note
-instead.
+robustness and fault summaries the report reads from build/ (re-made by ``make report`` when
+their own inputs change, ``report.campaigns``) are listed in its closing note instead.
 
 README.md carries the results table between :data:`BEGIN` and :data:`END`; docs/results.md holds
 the same block, so the check compares the two texts as well.

@@ -5,7 +5,9 @@
 
 .PHONY: report report-check test-report
 
-# firmware: the headline runs over CAN are re-made (one VM) when build/hil/ has none of this design
+# firmware: what needs the bus and is missing or stale in build/hil/ (the headline runs over CAN,
+# `python -m hil robust`, `python -m hil faults`) is re-made, the bus parts in ONE VM
+# (report/campaigns.py); about 5 min when all of it is, a minute or two when none is.
 report: $(VENV_STAMP) design-json firmware
 	$(PY) -m report --vehicle $(VEHICLE) --design $(DESIGN_JSON)
 

@@ -129,7 +129,7 @@ def robust_bench_view(doc: dict) -> str:
                     doc["scenarios"][0])
         verdicts = [[n, "yes" if v["robust"] else "no", f"{len(v['unstable'])}",
                      f"{len(v['diverged_runs'])}", f"{len(v['limits_broken'])}",
-                     _cell(v["worst_rms_ratio_to_passive"])]
+                     num(v["worst_rms_ratio_to_passive"])]
                     for n, v in doc["verdict"].items()]
         total = len(doc["cars"])
         out = [f"{total} cars, `{'`, `'.join(doc['scenarios'])}` ({_cell(doc['duration_s'])} s "
