@@ -10,7 +10,7 @@ where Python is fast: the float reference beside each headline run (``hil.sim.ru
 back (``python -m hil robust --bus-done``).
 
 A campaign is re-run only when its summary is missing or was made from other inputs: the vehicle
-file, design.json, the ECU binary and the bench's sources (hil/), hashed into
+file, design.json, the ECU binary and the Python sources of hil/ and codegen/, hashed into
 ``build/report/campaigns.json``. The headline runs have their own, stricter test
 (``report.sources.firmware_runs``: bit-identical RMS to the in-process fixed-point model).
 """
@@ -50,7 +50,8 @@ COMMANDS = {"robust": "python -m hil robust (make robust)",
 def inputs_sha256(vehicle: Path, design: Path, binary: Path = DEFAULT_BINARY) -> str:
     """SHA-256 over what a campaign's results depend on (missing files hash as absent)."""
     h = hashlib.sha256()
-    sources = sorted((REPO / "hil").rglob("*.py"))
+    # the bench and the codegen modules it runs (the box of cars, the fixed-point model)
+    sources = sorted(p for part in ("hil", "codegen") for p in (REPO / part).rglob("*.py"))
     for path in (vehicle, design, binary, *sources):
         path = Path(path).resolve()
         h.update(str(path.relative_to(REPO) if path.is_relative_to(REPO) else path.name).encode())
@@ -69,7 +70,8 @@ def stale(build: Path, digest: str) -> dict[str, str]:
         if not (build / rel).exists():
             out[name] = f"build/{rel}: not present"
         elif stamps.get(name) != digest:
-            out[name] = f"build/{rel}: made from other inputs (vehicle, design, ECU or bench)"
+            out[name] = (f"build/{rel}: made from other inputs (vehicle, design, ECU or the "
+                         "sources of hil/ or codegen/)")
     return out
 
 

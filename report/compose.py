@@ -557,7 +557,7 @@ def section_external(inp: Inputs, c: Computed) -> str:
              "(`make robust`) and `python -m hil faults` (`make faults`). Their bus parts and the "
              "headline firmware runs of Section 1 share one VM boot (`report/campaigns.py`); a "
              "campaign is re-run only when its inputs (vehicle file, design.json, ECU binary, "
-             "bench sources) changed. " + " ".join(
+             "the sources of hil/ and codegen/) changed. " + " ".join(
                  f"`{k}`: {how}." for k, how in c.campaigns.items())]
     rob = c.external["robustness"][1]
     parts.append("### Robustness of the design over the uncertainty box (linear model)")
