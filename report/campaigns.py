@@ -146,6 +146,8 @@ def bring_up_to_date(build: Path, vehicle: Vehicle, design: Design, design_path:
     if not bus:
         how |= {name: f"not re-run (--bus none): {reason}" for name, reason in todo.items()}
         return BusWork(sources.firmware_runs(found, why, None), how)
+    print("report: to be made on the bus: " + "; ".join([*why.values(), *todo.values()]),
+          file=sys.stderr, flush=True)
     started = time.time()
     code = run(session_argv(jobs, vehicle.path, design_path, build))
     if "demo" in jobs:

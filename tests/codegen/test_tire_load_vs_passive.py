@@ -103,11 +103,18 @@ def test_the_cap_binds_and_comfort_moves_as_the_bound_says(designs):
                 > loose.linear_metrics[name]["rms"]["body_acc_m_s2"]), name
 
 
-def test_a_cap_nothing_meets_names_the_requirement(tmp_path):
+def test_a_cap_nothing_meets_names_the_requirement(tmp_path, capsys):
+    path = vehicle_file(tmp_path, 0.9)
     with threadpool_limits(limits=1, user_api="blas"), pytest.raises(SynthesisError) as exc:
-        design_all(load_vehicle(vehicle_file(tmp_path, 0.9)), lambda _m: None)
+        design_all(load_vehicle(path), lambda _m: None)
     assert TIRE_LOAD_VS_PASSIVE in str(exc.value)
     assert re.search(r"random_road on car '[^']+': rms:tire_load_vs_passive", str(exc.value))
+    # what `make regen` runs: exit 3, the requirement named, nothing written
+    out, build = tmp_path / "gen", tmp_path / "build"
+    assert cli.main(["--vehicle", str(path), "--out", str(out), "--build-dir", str(build),
+                     "--quiet"]) == 3
+    assert TIRE_LOAD_VS_PASSIVE in capsys.readouterr().err
+    assert not out.exists() and not build.exists()
 
 
 def test_absent_means_no_cap(tmp_path):
