@@ -14,39 +14,34 @@
 #include "controller_tables.h"
 
 /* Table 0: band 0 (180-260 kg), proven on the box of sprung masses
- * 180-273 kg (modal realisation); closed-loop static stiffness 38543 N/m. */
-#define BAND0_NX 8
+ * 180-273 kg (modal realisation); closed-loop static stiffness 36392.5 N/m. */
+#define BAND0_NX 6
 #define BAND0_NY 2
 #define BAND0_OUT_SHIFT 30
-#define BAND0_STATE_SHIFTS {31, 28, 19, 20, 18, 19, 16, 16}
+#define BAND0_STATE_SHIFTS {28, 28, 20, 19, 19, 16}
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q11.20 (LSB 9.53674e-07), |x0| <= 1033721460 (1.05 bits below INT32_MAX), row shift 31
- *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 749704735 (1.52 bits below INT32_MAX), row shift 28
- *   x2: Q9.22 (LSB 2.38419e-07), |x2| <= 760750017 (1.50 bits below INT32_MAX), row shift 19
- *   x3: Q5.26 (LSB 1.49012e-08), |x3| <= 538414325 (2.00 bits below INT32_MAX), row shift 20
- *   x4: Q13.18 (LSB 3.8147e-06), |x4| <= 539774836 (1.99 bits below INT32_MAX), row shift 18
- *   x5: Q8.23 (LSB 1.19209e-07), |x5| <= 582136836 (1.88 bits below INT32_MAX), row shift 19
- *   x6: Q12.19 (LSB 1.90735e-06), |x6| <= 839273130 (1.36 bits below INT32_MAX), row shift 16
- *   x7: Q3.28 (LSB 3.72529e-09), |x7| <= 930707303 (1.21 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 65468516234821632; state accumulators |acc_i| <= 4612339036550422280, 576462032941587232, 1408866850757984, 2236746536488632, 513181699609896, 968699884613928, 93525445040424, 61605588435368
- *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
- * |force - float controller| <= 30.7307 N for the same inputs and applied force. */
+ *   x0: Q8.23 (LSB 1.19209e-07), |x0| <= 682101945 (1.65 bits below INT32_MAX), row shift 28
+ *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 1047794885 (1.04 bits below INT32_MAX), row shift 28
+ *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 706201062 (1.60 bits below INT32_MAX), row shift 20
+ *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 836656880 (1.36 bits below INT32_MAX), row shift 19
+ *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 676919510 (1.67 bits below INT32_MAX), row shift 19
+ *   x5: Q-6.37 (LSB 7.27596e-12), |x5| <= 858835334 (1.32 bits below INT32_MAX), row shift 16
+ *   output accumulator |acc| <= 99344264361771008; state accumulators |acc_i| <= 576517308751654976, 576493494597031296, 2282921057374232, 1329720061118448, 998550460565240, 56939207015864
+ *   (INT64_MAX = 9223372036854775807; headroom 4.00 bits).
+ * |force - float controller| <= 34.8509 N for the same inputs and applied force. */
 static const int32_t band0_out_coef[BAND0_NX + BAND0_NY] = {
-    24153710, 5143582, 660826, 54427,
-    24906, 394086, -2585, 10352,
-    -1585352521, -1146141955,
+    -24085387, -20605459, 560294, -597155,
+    -359532, 11290, -1583960223, -1146320612,
 };
 
-/* BAND0_NX rows of [x0..x7, y0, y1, u] */
+/* BAND0_NX rows of [x0..x5, y0, y1, u] */
 static const int32_t band0_state_coef[BAND0_NX * (BAND0_NX + BAND0_NY + 1)] = {
-    2147099121, 688126, 0, 0, 0, 0, 0, 0, -6690872, 24784178, 785787,
-    -25403, 268387390, 0, 0, 0, 0, 0, 0, 18463, -1524301017, 1676,
-    0, 0, 463433, 175382, 0, 0, 0, 0, -1099702967, 25610573, -9853988,
-    0, 0, -83322, 926865, 0, 0, 0, 0, 1972228364, -74576187, -21118701,
-    0, 0, 0, 0, 231188, 0, 0, 0, 0, 0, 1113949991,
-    0, 0, 0, 0, 0, 423863, 0, 0, -1697622354, -57757691, -62715303,
-    0, 0, 0, 0, 0, 0, 29447, 0, 0, 0, 2019232935,
-    0, 0, 0, 0, 0, 0, 0, 502, -5240, -1812851388, 74924375,
+    268387386, 57605, 0, 0, 0, 0, 33932, -1100574128, -1022168,
+    -37933, 268387386, 0, 0, 0, 0, 336004, 1663161738, 113808,
+    0, 0, 923920, 112948, 0, 0, 1646033839, -69529521, 3226769,
+    0, 0, -125753, 461960, 0, 0, 1990647580, -54501755, 40036682,
+    0, 0, 0, 0, 437689, 0, 1703204733, 54969385, -67242693,
+    0, 0, 0, 0, 0, 508, -7056926, -1670113083, -59385229,
 };
 
 static const uint8_t band0_state_shift[BAND0_NX] = BAND0_STATE_SHIFTS;
@@ -62,39 +57,37 @@ static const ctrl_tables_t band0 = {
 };
 
 /* Table 1: band 1 (260-340 kg), proven on the box of sprung masses
- * 245-355 kg (modal realisation); closed-loop static stiffness 101888 N/m. */
-#define BAND1_NX 8
+ * 245-355 kg (balanced realisation); closed-loop static stiffness 94904.3 N/m. */
+#define BAND1_NX 7
 #define BAND1_NY 2
 #define BAND1_OUT_SHIFT 28
-#define BAND1_STATE_SHIFTS {31, 28, 20, 20, 18, 19, 16, 16}
+#define BAND1_STATE_SHIFTS {29, 28, 19, 22, 19, 20, 16}
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q11.20 (LSB 9.53674e-07), |x0| <= 966347054 (1.15 bits below INT32_MAX), row shift 31
- *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 721454655 (1.57 bits below INT32_MAX), row shift 28
- *   x2: Q9.22 (LSB 2.38419e-07), |x2| <= 686527968 (1.65 bits below INT32_MAX), row shift 20
- *   x3: Q5.26 (LSB 1.49012e-08), |x3| <= 544554013 (1.98 bits below INT32_MAX), row shift 20
- *   x4: Q13.18 (LSB 3.8147e-06), |x4| <= 539774058 (1.99 bits below INT32_MAX), row shift 18
- *   x5: Q8.23 (LSB 1.19209e-07), |x5| <= 554597360 (1.95 bits below INT32_MAX), row shift 19
- *   x6: Q12.19 (LSB 1.90735e-06), |x6| <= 839273038 (1.36 bits below INT32_MAX), row shift 16
- *   x7: Q3.28 (LSB 3.72529e-09), |x7| <= 1023610870 (1.07 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 54821406508253184; state accumulators |acc_i| <= 4612290075807499616, 576458064865233200, 2725803070373848, 2267973878582544, 513181677199896, 967845705257528, 93525443705424, 67647476541128
- *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
- * |force - float controller| <= 52.2606 N for the same inputs and applied force. */
+ *   x0: Q14.17 (LSB 7.62939e-06), |x0| <= 767883462 (1.48 bits below INT32_MAX), row shift 29
+ *   x1: Q13.18 (LSB 3.8147e-06), |x1| <= 830581301 (1.37 bits below INT32_MAX), row shift 28
+ *   x2: Q6.25 (LSB 2.98023e-08), |x2| <= 743556275 (1.53 bits below INT32_MAX), row shift 19
+ *   x3: Q6.25 (LSB 2.98023e-08), |x3| <= 752311564 (1.51 bits below INT32_MAX), row shift 22
+ *   x4: Q5.26 (LSB 1.49012e-08), |x4| <= 618434322 (1.80 bits below INT32_MAX), row shift 19
+ *   x5: Q4.27 (LSB 7.45058e-09), |x5| <= 797221587 (1.43 bits below INT32_MAX), row shift 20
+ *   x6: Q1.30 (LSB 9.31323e-10), |x6| <= 1018041334 (1.08 bits below INT32_MAX), row shift 16
+ *   output accumulator |acc| <= 74314120659599360; state accumulators |acc_i| <= 1152986270557049536, 576588702369597376, 1366274316842840, 10974596715997280, 1175248432487312, 3613183900812112, 175161492720160
+ *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
+ * |force - float controller| <= 117.0096 N for the same inputs and applied force. */
 static const int32_t band1_out_coef[BAND1_NX + BAND1_NY] = {
-    20377384, 4540056, 325671, -75953,
-    11479, 141234, -3062, 14970,
-    -703621579, -1812807739,
+    -24251476, 9835409, 371397, -25142,
+    -80565, -2811, 8, -703836641,
+    -1812813195,
 };
 
-/* BAND1_NX rows of [x0..x7, y0, y1, u] */
+/* BAND1_NX rows of [x0..x6, y0, y1, u] */
 static const int32_t band1_state_coef[BAND1_NX * (BAND1_NX + BAND1_NY + 1)] = {
-    2147084200, 680238, 0, 0, 0, 0, 0, 0, -5928424, 26276727, 604964,
-    -25601, 268385525, 0, 0, 0, 0, 0, 0, 38757, -1512433511, -898,
-    0, 0, 927791, 312968, 0, 0, 0, 0, -1837680126, 29390595, -7548857,
-    0, 0, -96180, 927791, 0, 0, 0, 0, 2042998697, -56185639, -15121814,
-    0, 0, 0, 0, 231188, 0, 0, 0, 0, 0, 1113948497,
-    0, 0, 0, 0, 0, 425063, 0, 0, -1624139275, -36714020, -40468157,
-    0, 0, 0, 0, 0, 0, 29447, 0, 0, 0, 2019232846,
-    0, 0, 0, 0, 0, 0, 0, 502, -5517, -2003740181, 60713379,
+    536820597, 52602, 1540, -104, -334, -12, 0, 578566, 1695283690, -725320,
+    -105184, 268361614, -5599, 388, 1207, 41, 0, -604390, 1374810833, 2456616,
+    13899, 30383, 394436, -108942, 57056, 2702, -15, -1627010797, -242769362, -36861705,
+    -26175, -39706, 843177, 4091981, 77890, 2868, 8, -1338043924, 428153867, -241920324,
+    -106683, -192354, 53124, -18568, 50094, -92607, 4002, 107525412, 1796409712, 112235142,
+    -66062, -122362, -228510, 24799, -353156, 818797, 21566, -1750253075, 1118285996, 500712110,
+    2308, 4270, 11907, -816, 9257, 4761, 37765, 78768059, -39064536, 1243241772,
 };
 
 static const uint8_t band1_state_shift[BAND1_NX] = BAND1_STATE_SHIFTS;
@@ -110,39 +103,37 @@ static const ctrl_tables_t band1 = {
 };
 
 /* Table 2: band 2 (340-420 kg), proven on the box of sprung masses
- * 327-420 kg (modal realisation); closed-loop static stiffness 51284.9 N/m. */
-#define BAND2_NX 8
+ * 327-420 kg (modal realisation); closed-loop static stiffness 48188.7 N/m. */
+#define BAND2_NX 7
 #define BAND2_NY 2
 #define BAND2_OUT_SHIFT 26
-#define BAND2_STATE_SHIFTS {31, 28, 20, 19, 18, 19, 16, 16}
+#define BAND2_STATE_SHIFTS {28, 29, 19, 22, 19, 16, 16}
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
- *   x0: Q11.20 (LSB 9.53674e-07), |x0| <= 771219061 (1.48 bits below INT32_MAX), row shift 31
- *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 640560324 (1.75 bits below INT32_MAX), row shift 28
- *   x2: Q9.22 (LSB 2.38419e-07), |x2| <= 645614581 (1.73 bits below INT32_MAX), row shift 20
- *   x3: Q4.27 (LSB 7.45058e-09), |x3| <= 1000550667 (1.10 bits below INT32_MAX), row shift 19
- *   x4: Q13.18 (LSB 3.8147e-06), |x4| <= 539773806 (1.99 bits below INT32_MAX), row shift 18
- *   x5: Q8.23 (LSB 1.19209e-07), |x5| <= 543103822 (1.98 bits below INT32_MAX), row shift 19
- *   x6: Q12.19 (LSB 1.90735e-06), |x6| <= 839273025 (1.36 bits below INT32_MAX), row shift 16
- *   x7: Q3.28 (LSB 3.72529e-09), |x7| <= 1069869840 (1.01 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 25950715761459200; state accumulators |acc_i| <= 4612093545034179520, 576438630105848168, 2387723084093896, 1265934711412192, 513181669144896, 967523493376168, 93525442925424, 70655878856880
- *   (INT64_MAX = 9223372036854775807; headroom 1.00 bits).
- * |force - float controller| <= 81.2642 N for the same inputs and applied force. */
+ *   x0: Q9.22 (LSB 2.38419e-07), |x0| <= 681332222 (1.66 bits below INT32_MAX), row shift 28
+ *   x1: Q10.21 (LSB 4.76837e-07), |x1| <= 539109026 (1.99 bits below INT32_MAX), row shift 29
+ *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 883611555 (1.28 bits below INT32_MAX), row shift 19
+ *   x3: Q2.29 (LSB 1.86265e-09), |x3| <= 595358303 (1.85 bits below INT32_MAX), row shift 22
+ *   x4: Q2.29 (LSB 1.86265e-09), |x4| <= 540000123 (1.99 bits below INT32_MAX), row shift 19
+ *   x5: Q-3.34 (LSB 5.82077e-11), |x5| <= 733972821 (1.55 bits below INT32_MAX), row shift 16
+ *   x6: Q-4.35 (LSB 2.91038e-11), |x6| <= 983998140 (1.13 bits below INT32_MAX), row shift 16
+ *   output accumulator |acc| <= 42359375126953984; state accumulators |acc_i| <= 576646328718223456, 1152809216840045280, 1332797594109112, 9102062021490344, 972404460837344, 94001139465688, 65071302660008
+ *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
+ * |force - float controller| <= 119.1091 N for the same inputs and applied force. */
 static const int32_t band2_out_coef[BAND2_NX + BAND2_NY] = {
-    9637408, 2238054, 21276, -81072,
-    2445, -68565, -1903, 11171,
-    -53330097, -1411379345,
+    7213180, 12285904, 78626, -38076,
+    71800, -3049, -12137, -53294174,
+    -1411378773,
 };
 
-/* BAND2_NX rows of [x0..x7, y0, y1, u] */
+/* BAND2_NX rows of [x0..x6, y0, y1, u] */
 static const int32_t band2_state_coef[BAND2_NX * (BAND2_NX + BAND2_NY + 1)] = {
-    2147016609, 656604, 0, 0, 0, 0, 0, 0, -5756672, 6970657, 1383080,
-    -25004, 268377076, 0, 0, 0, 0, 0, 0, 113091, -1512089484, -15231,
-    0, 0, 928226, 160465, 0, 0, 0, 0, -1502566203, 14685802, -3976643,
-    0, 0, -95007, 464113, 0, 0, 0, 0, 1944133526, -41464740, -11304660,
-    0, 0, 0, 0, 231188, 0, 0, 0, 0, 0, 1113947960,
-    0, 0, 0, 0, 0, 425573, 0, 0, -1595359362, -26321053, -31547383,
-    0, 0, 0, 0, 0, 0, 29447, 0, 0, 0, 2019232794,
-    0, 0, 0, 0, 0, 0, 0, 502, -5470, -2100345492, 50236114,
+    268377076, 124984, 0, 0, 0, 0, 0, -901394, 1297320792, 342340,
+    -32840, 536754153, 0, 0, 0, 0, 0, -77634, -2072878511, -1204,
+    0, 0, 464219, 124271, 0, 0, 0, -2060643254, 39623007, -13561133,
+    0, 0, -495445, 3713754, 0, 0, 0, 1799087609, -86677821, -72215607,
+    0, 0, 0, 0, 428800, 0, 0, 1457856554, 23891171, 200637524,
+    0, 0, 0, 0, 0, 32472, 0, -70494487, -3754086, 1455671545,
+    0, 0, 0, 0, 0, 0, 502, 275858, 1933178250, -42522775,
 };
 
 static const uint8_t band2_state_shift[BAND2_NX] = BAND2_STATE_SHIFTS;
