@@ -252,10 +252,11 @@ def band_job(vehicle: Vehicle, proto: protocol.Protocol, index: int,
 
 def schedule_tables(vehicle: Vehicle, proto: protocol.Protocol, bands: tuple[Band, ...]
                     ) -> ScheduleTables:
-    """The estimator's constants (codegen.implement.scheduling): the payload gains of the static
-    force balance ``Δm g = −ks d + u`` (nominal spring rate), the thresholds at the band edges ±
-    the hysteresis (kg over the nominal car), the filter shift from its time constant, the
-    timing in periods."""
+    """The estimator's constants (codegen.implement.scheduling): per table the deflection offset
+    (the static deflection of its band's centre car on the nominal spring), the payload gains of
+    the static force balance ``Δm g = −ks d + u`` (nominal spring rate), the thresholds at the
+    band edges ± the hysteresis (kg over the nominal car), the filter shift from its time
+    constant, the timing in periods."""
     sched = vehicle.schedule
     h, m_ref, n, edges = sched.hysteresis_kg, vehicle.ms, len(bands), sched.edges_kg
     one = 1 << FILTER_FRAC_BITS
@@ -265,7 +266,11 @@ def schedule_tables(vehicle: Vehicle, proto: protocol.Protocol, bands: tuple[Ban
     down = tuple(round((edges[i] - h - m_ref) * one) if i > 0 else -(1 << 31) for i in range(n))
     steps = sched.filter_time_constant_s / vehicle.dt
     initial = next(i for i, (lo, hi) in enumerate(sched.bands) if lo <= m_ref <= hi)
-    return ScheduleTables(tuple(b.quantized.tables for b in bands), up, down,
+    # Each table is a design about its band's centre car, at rest on the passive spring: it sees
+    # the deflection from that car's static deflection, not from the nominal car's.
+    offsets = tuple(round(-(b.vehicle.ms - m_ref) * vehicle.g / vehicle.ks / proto.input_scale[0])
+                    for b in bands)
+    return ScheduleTables(tuple(b.quantized.tables for b in bands), offsets, up, down,
                           round(-vehicle.ks * proto.input_scale[0] / vehicle.g * gain),
                           round(proto.force_scale / vehicle.g * gain), initial,
                           max(1, round(math.log2(steps))), round(sched.dwell_s / vehicle.dt),

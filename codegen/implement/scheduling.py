@@ -2,6 +2,8 @@
 
 Per control period, on exact Python integers (docs/firmware.md, "Load scheduling")::
 
+    y_i   = [sat16(defl − defl_offset[i]), acc]   table i's inputs: the deflection from the static
+                                                  deflection of its band's centre car
     u_a   = output of the active table a;  u_b = output of the incoming table b (switching)
     u     = u_a                                   steady or warm-up
           = u_a + rshr((u_b − u_a) · α, 15),  α = (n + 1) 2^15 / crossfade_steps  (crossfade)
@@ -31,7 +33,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from codegen.implement.fixedpoint import INT32_MAX, INT32_MIN, FixedController, FixedTables, rshr
+from codegen.implement.fixedpoint import (
+    INT16_MAX,
+    INT16_MIN,
+    INT32_MAX,
+    INT32_MIN,
+    FixedController,
+    FixedTables,
+    rshr,
+)
 
 FILTER_FRAC_BITS = 16       # filt and p are Q15.16 kg
 GAIN_SHIFT = 16             # defl_gain, force_gain carry 16 more fraction bits than p
@@ -48,6 +58,7 @@ class ScheduleTables:
     """
 
     tables: tuple[FixedTables, ...]
+    defl_offset: tuple[int, ...]
     up_above: tuple[int, ...]
     down_below: tuple[int, ...]
     defl_gain: int
@@ -62,6 +73,8 @@ class ScheduleTables:
         n = len(self.tables)
         if not 1 <= n <= 4:
             raise ValueError(f"tables: 1 to 4 tables, got {n}")
+        if len(self.defl_offset) != n or any(abs(o) > INT16_MAX for o in self.defl_offset):
+            raise ValueError("defl_offset: one int16 deflection offset per table")
         if len(self.up_above) != n or len(self.down_below) != n:
             raise ValueError("up_above / down_below: one threshold per table")
         if any(not INT32_MIN <= v <= INT32_MAX for v in self.up_above + self.down_below):
@@ -87,7 +100,8 @@ class ScheduleTables:
 
     def to_json(self) -> dict:
         return {"tables": [t.to_json() for t in self.tables],
-                "up_above": list(self.up_above), "down_below": list(self.down_below),
+                "defl_offset": list(self.defl_offset), "up_above": list(self.up_above),
+                "down_below": list(self.down_below),
                 "defl_gain": self.defl_gain, "force_gain": self.force_gain,
                 "initial": self.initial,
                 "filter_shift": self.filter_shift, "dwell_steps": self.dwell_steps,
@@ -97,6 +111,7 @@ class ScheduleTables:
     def from_json(cls, doc: dict) -> ScheduleTables:
         try:
             return cls(tuple(FixedTables.from_json(t) for t in doc["tables"]),
+                       tuple(int(v) for v in doc["defl_offset"]),
                        tuple(int(v) for v in doc["up_above"]),
                        tuple(int(v) for v in doc["down_below"]), int(doc["defl_gain"]),
                        int(doc["force_gain"]), int(doc["initial"]),
@@ -142,20 +157,28 @@ class ScheduledController:
         """One control period: raw counts in, raw (possibly crossfaded) force out."""
         s = self.schedule
         a = self.controllers[self.active]
-        u = a.output(defl_raw, acc_raw)
+        ya = self.inputs(self.active, defl_raw, acc_raw)
+        u = a.output(*ya)
         b = self.controllers[self.incoming] if self.phase != STEADY else None
         if b is not None:
-            u_b = b.output(defl_raw, acc_raw)
+            yb = self.inputs(self.incoming, defl_raw, acc_raw)
+            u_b = b.output(*yb)
             if self.phase == CROSSFADE:
                 alpha = ((self.count + 1) << ALPHA_BITS) // s.crossfade_steps
                 u = blend(u, u_b, alpha)
-        a.update(defl_raw, acc_raw, u)
+        a.update(*ya, u)
         if b is not None:
-            b.update(defl_raw, acc_raw, u)
+            b.update(*yb, u)
         p = rshr(s.defl_gain * int(defl_raw) + s.force_gain * u, GAIN_SHIFT)
         self.filt += rshr(p - self.filt, s.filter_shift)
         self._sequence()
         return u
+
+    def inputs(self, table: int, defl_raw: int, acc_raw: int) -> tuple[int, int]:
+        """Table ``table``'s inputs: the deflection from its offset (saturated to int16, the
+        range its proof assumes) and the acceleration."""
+        d = int(defl_raw) - self.schedule.defl_offset[table]
+        return min(max(d, INT16_MIN), INT16_MAX), int(acc_raw)
 
     def wanted(self) -> int:
         """The table the estimate asks for now."""

@@ -164,14 +164,16 @@ def controller_schedule(result: Result) -> tuple[str, str]:
 static const ctrl_tables_t band{i} = {_table_struct(f"band{i}_", macro)};
 """)
     rows = []
-    for i, (up, down) in enumerate(zip(st.up_above, st.down_below, strict=True)):
-        rows.append(f"    {{&band{i}, {_c_int(up)}, {_c_int(down)}}},")
+    for i, (off, up, down) in enumerate(zip(st.defl_offset, st.up_above, st.down_below,
+                                             strict=True)):
+        rows.append(f"    {{&band{i}, {off}, {_c_int(up)}, {_c_int(down)}}},")
     body = banner(result) + f"""/* Payload estimate
  * p = rshr(defl_gain * SuspDefl + force_gain * Force, 16), Q15.16 kg over the nominal
  * {v.ms:g} kg car (SuspDefl counts of {proto_scale:g} m, spring rate {v.ks:g} N/m), filtered with
  * time constant T * 2^{st.filter_shift}; table i hands over to
  * i + 1 above up_above (its upper edge + {v.schedule.hysteresis_kg:g} kg), to i - 1 below
- * down_below. Dwell {st.dwell_steps}, warm-up {st.warmup_steps} and crossfade \
+ * down_below; it sees the deflection from defl_offset, the static deflection of its band's
+ * centre car. Dwell {st.dwell_steps}, warm-up {st.warmup_steps} and crossfade \
 {st.crossfade_steps} periods. */
 #include "controller_schedule.h"
 
@@ -222,7 +224,7 @@ def _single_table_schedule(result: Result) -> tuple[str, str]:
 #include "controller_tables.h"
 
 static const sched_band_t bands[SCHED_TABLE_COUNT] = {{
-    {{&ctrl_tables, 2147483647, {_c_int(INT32_MIN)}}},
+    {{&ctrl_tables, 0, 2147483647, {_c_int(INT32_MIN)}}},
 }};
 
 const sched_tables_t ctrl_schedule = {{

@@ -25,7 +25,8 @@ from threadpoolctl import threadpool_limits
 from codegen.analysis.robustness import Box, BoxCheck
 from codegen.inputs.vehicle import Vehicle
 from codegen.model.observer import ObserverController
-from codegen.synthesis.design import DesignResult, _scenarios, design_all
+from codegen.synthesis import design
+from codegen.synthesis.design import DesignResult, _scenarios
 from codegen.synthesis.hinf import SynthesisError
 
 
@@ -64,7 +65,8 @@ def design_band(vehicle: Vehicle, band: int,
     label = band_label(vehicle, band)
     say = progress or (lambda _msg: None)
     try:
-        return design_all(band_vehicle(vehicle, band), lambda msg: say(f"{label}: {msg}"))
+        # through the module: a design patched in by a caller (tests) serves the bands too
+        return design.design_all(band_vehicle(vehicle, band), lambda msg: say(f"{label}: {msg}"))
     except SynthesisError as exc:
         raise SynthesisError(f"{label}: {exc}") from exc
 

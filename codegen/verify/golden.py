@@ -189,16 +189,16 @@ def compare_schedule(schedule: ScheduleTables, float_raw: list[DiscreteControlle
         return min(max(float(f.C[0] @ xf[i] + f.D[0] @ y), -lim), lim)
 
     for k, (d, acc) in enumerate(inputs):
-        y = np.array([d, acc], float)
         a, b, phase, count = model.active, model.incoming, model.phase, model.count
-        uf = out(a, y)
+        ys = {i: np.array(model.inputs(i, int(d), int(acc)), float) for i in {a, b}}
+        uf = out(a, ys[a])
         if phase == CROSSFADE:
             alpha = ((count + 1) << ALPHA_BITS) / schedule.crossfade_steps / (1 << ALPHA_BITS)
-            uf += alpha * (out(b, y) - uf)
+            uf += alpha * (out(b, ys[b]) - uf)
         u = model.step(int(d), int(acc))
         for i in {a, b} if phase != STEADY else {a}:
             f = float_raw[i]
-            xf[i] = f.A @ xf[i] + f.B @ y + f.E[:, 0] * u
+            xf[i] = f.A @ xf[i] + f.B @ ys[i] + f.E[:, 0] * u
         if phase == STEADY and model.phase != STEADY:
             xf[model.incoming] = np.zeros(float_raw[model.incoming].nx)
         force_raw[k], force_float[k], active[k] = u, uf * schedule.tables[0].force_scale, \

@@ -19,7 +19,8 @@ bool sched_tables_valid(const sched_tables_t *t)
     for (unsigned i = 0; i < t->count; ++i) {
         const ctrl_tables_t *table = t->bands[i].table;
         if (!ctrl_tables_valid(table) || table->ny != t->bands[0].table->ny ||
-            table->force_limit_raw != t->bands[0].table->force_limit_raw) {
+            table->force_limit_raw != t->bands[0].table->force_limit_raw ||
+            t->bands[i].defl_offset < -INT16_MAX || t->bands[i].defl_offset > INT16_MAX) {
             return false;
         }
     }
@@ -118,24 +119,40 @@ static void sequence(sched_state_t *s, const sched_tables_t *t)
     }
 }
 
+/* Table `band`'s inputs: the deflection from its offset, saturated to the int16 range its proof
+ * assumes (the difference of two int16 values fits int32), the rest as measured. */
+static void table_inputs(const sched_band_t *band, unsigned ny, const int32_t y[],
+                         int32_t out[CTRL_MAX_INPUTS])
+{
+    const int32_t d = y[0] - band->defl_offset;
+    out[0] = (d > INT16_MAX) ? INT16_MAX : ((d < INT16_MIN) ? INT16_MIN : d);
+    for (unsigned j = 1; j < ny; ++j) {
+        out[j] = y[j];
+    }
+}
+
 /* Cost: one table step when steady, two plus a division during a switch (warm-up, crossfade);
  * the worst case is twice the largest table's step plus a few dozen instructions. */
 int32_t sched_step(sched_state_t *s, const sched_tables_t *t, const int32_t y[])
 {
     const ctrl_tables_t *a = t->bands[s->active].table;
     const bool switching = s->phase != SCHED_STEADY;
-    int32_t u = ctrl_output(&s->x[s->active], a, y);
+    int32_t ya[CTRL_MAX_INPUTS];
+    table_inputs(&t->bands[s->active], a->ny, y, ya);
+    int32_t u = ctrl_output(&s->x[s->active], a, ya);
     if (switching) {
         const ctrl_tables_t *b = t->bands[s->incoming].table;
-        const int32_t u_b = ctrl_output(&s->x[s->incoming], b, y);
+        int32_t yb[CTRL_MAX_INPUTS];
+        table_inputs(&t->bands[s->incoming], b->ny, y, yb);
+        const int32_t u_b = ctrl_output(&s->x[s->incoming], b, yb);
         if (s->phase == SCHED_CROSSFADE) {
             const int32_t alpha =
                 (int32_t)((((uint32_t)s->count + 1u) << SCHED_ALPHA_BITS) / t->crossfade_steps);
             u = blend(u, u_b, alpha);
         }
-        ctrl_update(&s->x[s->incoming], b, y, u);
+        ctrl_update(&s->x[s->incoming], b, yb, u);
     }
-    ctrl_update(&s->x[s->active], a, y, u);
+    ctrl_update(&s->x[s->active], a, ya, u);
     s->filt = estimate(t, s->filt, y[0], u);
     sequence(s, t);
     return u;

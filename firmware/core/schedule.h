@@ -3,6 +3,8 @@
  * beside the active one and then crossfades their forces, so the force never jumps. Per control
  * period (bit-exact model: codegen.implement.scheduling):
  *
+ *   y_i   = [sat16(defl - defl_offset_i), acc]                  table i's inputs: deflection from
+ *                                                               its band's centre car at rest
  *   u_a   = ctrl_output(active);  u_b = ctrl_output(incoming)   (u_b only while switching)
  *   u     = u_a                                                 steady, warm-up
  *         = u_a + rshr((u_b - u_a) * alpha, 15),  alpha = (n + 1) 2^15 / crossfade_steps
@@ -28,8 +30,9 @@
 
 typedef struct {
     const ctrl_tables_t *table;
-    int32_t up_above;   /* filt above this: hand over to the next heavier table (Q15.16 kg) */
-    int32_t down_below; /* filt below this: hand over to the next lighter table (Q15.16 kg) */
+    int32_t defl_offset; /* SuspDefl counts of its band's centre car at rest, |.| <= INT16_MAX */
+    int32_t up_above;    /* filt above this: hand over to the next heavier table (Q15.16 kg) */
+    int32_t down_below;  /* filt below this: hand over to the next lighter table (Q15.16 kg) */
 } sched_band_t;
 
 typedef struct {
@@ -57,7 +60,8 @@ typedef struct {
 } sched_state_t;
 
 /* true when the schedule can be run: 1..SCHED_MAX_TABLES tables, each ctrl_tables_valid() with
- * the same force limit and number of inputs, initial < count, 1 <= filter_shift <= 30,
+ * the same force limit and number of inputs, |defl_offset| <= INT16_MAX, initial < count,
+ * 1 <= filter_shift <= 30,
  * crossfade_steps >= 1, and |p| < 2^30 for any int16 deflection and |u| <= force_limit_raw. */
 bool sched_tables_valid(const sched_tables_t *t);
 

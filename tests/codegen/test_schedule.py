@@ -31,7 +31,7 @@ def gain(k: int, limit: int = FMAX) -> FixedTables:
 
 def two_tables(**kw) -> ScheduleTables:
     """The C test's schedule (tests/firmware/test_schedule.c): A u = −defl, B u = −3 defl."""
-    args = dict(tables=(gain(-1), gain(-3)), up_above=(1000, INT32_MAX),
+    args = dict(tables=(gain(-1), gain(-3)), defl_offset=(0, 0), up_above=(1000, INT32_MAX),
                 down_below=(INT32_MIN, 500), defl_gain=-65536, force_gain=0, initial=0,
                 filter_shift=4, dwell_steps=10, warmup_steps=5, crossfade_steps=8)
     return ScheduleTables(**(args | kw))
@@ -151,11 +151,24 @@ def test_blend_stays_between_the_forces(u_a, u_b):
 
 def test_one_table_schedule_is_the_fixed_controller(paper_result):
     t = paper_result.quantized.tables
-    one = ScheduleTables((t,), (INT32_MAX,), (INT32_MIN,), -69600000, 43800000, 0, 11, 0, 0, 1)
+    one = ScheduleTables((t,), (0,), (INT32_MAX,), (INT32_MIN,), -69600000, 43800000, 0, 11, 0,
+                         0, 1)
     rng = np.random.default_rng(5)
     y = rng.integers(-3000, 3000, size=(500, 2))
     fixed = FixedController(t).run(map(tuple, y))
     assert ScheduledController(one).run(map(tuple, y))[0] == fixed
+
+
+def test_offset_saturates_to_int16():
+    """The same case as the C test: gain −1 at offset 30000."""
+    one = two_tables(tables=(gain(-1),), defl_offset=(30000,), up_above=(INT32_MAX,),
+                     down_below=(INT32_MIN,), dwell_steps=0, warmup_steps=0, crossfade_steps=1)
+    model = ScheduledController(one)
+    assert model.inputs(0, -30000, 7) == (-32768, 7)
+    assert model.step(-30000, 0) == FMAX
+    assert model.step(29000, 0) == 1000
+    with pytest.raises(ValueError, match="defl_offset"):
+        two_tables(defl_offset=(0, 32768))
 
 
 def test_bad_schedule_tables():
@@ -181,6 +194,8 @@ def test_pipeline_schedule(paper_result):
     assert t.filter_shift == 11                         # 2 s at 1 kHz: 2^11 periods
     assert (t.dwell_steps, t.warmup_steps, t.crossfade_steps) == (500, 300, 200)
     assert t.up_above[-1] == INT32_MAX and t.down_below[0] == INT32_MIN
+    # band centres 220, 300, 380 kg at rest on the nominal spring: ±80 kg · g / ks in 10 µm counts
+    assert t.defl_offset == (round(80 * 9.81 / 15900 / 1e-5), 0, -round(80 * 9.81 / 15900 / 1e-5))
     # kg over the nominal 300 kg car, edges ± 10 kg of hysteresis
     assert [u / 65536 for u in t.up_above[:-1]] == [-30.0, 50.0]
     assert [d / 65536 for d in t.down_below[1:]] == [-50.0, 30.0]

@@ -23,7 +23,8 @@ static const ctrl_tables_t table_b = {0, 2, gain_b, 0, NULL, NULL, FMAX};
  * estimate exceeds 1000, B -> A when it drops below 500. */
 #define UP   1000
 #define DOWN 500
-static const sched_band_t two_bands[2] = {{&table_a, UP, INT32_MIN}, {&table_b, INT32_MAX, DOWN}};
+static const sched_band_t two_bands[2] = {{&table_a, 0, UP, INT32_MIN},
+                                          {&table_b, 0, INT32_MAX, DOWN}};
 
 static sched_tables_t two_tables(void)
 {
@@ -53,7 +54,8 @@ static void test_validity(void)
     t.filter_shift = 31;
     CHECK(!sched_tables_valid(&t));
     static const ctrl_tables_t other_limit = {0, 2, gain_b, 0, NULL, NULL, FMAX - 1};
-    const sched_band_t mixed[2] = {{&table_a, UP, INT32_MIN}, {&other_limit, INT32_MAX, DOWN}};
+    const sched_band_t mixed[2] = {{&table_a, 0, UP, INT32_MIN},
+                                   {&other_limit, 0, INT32_MAX, DOWN}};
     t = two_tables();
     t.bands = mixed;
     CHECK(!sched_tables_valid(&t));
@@ -65,7 +67,7 @@ static void test_validity(void)
 /* One table that never switches is ctrl_step bit for bit (generated tables, varied inputs). */
 static void test_one_table_is_ctrl_step(void)
 {
-    const sched_band_t one[1] = {{&ctrl_tables, INT32_MAX, INT32_MIN}};
+    const sched_band_t one[1] = {{&ctrl_tables, 0, INT32_MAX, INT32_MIN}};
     const sched_tables_t t = {1, 0, -69600000, 43800000, 11, 0, 0, 1, one};
     CHECK(sched_tables_valid(&t));
     static sched_state_t s;
@@ -147,7 +149,7 @@ static void test_crossfade_within_the_limit(void)
     static const int32_t up[2] = {FMAX, 0}, down[2] = {-FMAX, 0};
     static const ctrl_tables_t t_up = {0, 2, up, 0, NULL, NULL, FMAX};
     static const ctrl_tables_t t_down = {0, 2, down, 0, NULL, NULL, FMAX};
-    const sched_band_t bands[2] = {{&t_up, 0, INT32_MIN}, {&t_down, INT32_MAX, INT32_MIN}};
+    const sched_band_t bands[2] = {{&t_up, 0, 0, INT32_MIN}, {&t_down, 0, INT32_MAX, INT32_MIN}};
     const sched_tables_t t = {2, 0, -65536, 0, 1, 0, 0, 3, bands};
     static sched_state_t s;
     sched_start(&s, &t);
@@ -164,6 +166,24 @@ static void test_crossfade_within_the_limit(void)
     }
     CHECK_EQ(previous, FMAX);
     CHECK_EQ(s.active, 1);
+}
+
+/* A table sees the deflection from its offset, saturated to int16: gain -1 at offset 30000 and a
+ * deflection of -30000 is sat16(-60000) = -32768, so u = 32768, clamped to FMAX. */
+static void test_offset_saturates_to_int16(void)
+{
+    const sched_band_t one[1] = {{&table_a, 30000, INT32_MAX, INT32_MIN}};
+    sched_tables_t t = {1, 0, 0, 0, 4, 0, 0, 1, one};
+    CHECK(sched_tables_valid(&t));
+    static sched_state_t s;
+    sched_start(&s, &t);
+    const int32_t y[2] = {-30000, 0};
+    CHECK_EQ(sched_step(&s, &t, y), FMAX);
+    const int32_t y2[2] = {29000, 0};
+    CHECK_EQ(sched_step(&s, &t, y2), 1000); /* -(29000 - 30000) */
+    const sched_band_t too_far[1] = {{&table_a, 32768, INT32_MAX, INT32_MIN}};
+    t.bands = too_far;
+    CHECK(!sched_tables_valid(&t));
 }
 
 /* The ECU with a schedule: forces between the two tables' and EcuStatus.ActiveTable. */
@@ -204,5 +224,6 @@ void run_schedule_tests(void)
     RUN(test_payload_step_switches_smoothly);
     RUN(test_reset_abandons_the_switch);
     RUN(test_crossfade_within_the_limit);
+    RUN(test_offset_saturates_to_int16);
     RUN(test_ecu_reports_the_active_table);
 }
