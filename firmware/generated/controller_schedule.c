@@ -8,7 +8,8 @@
  * 300 kg car (SuspDefl counts of 1e-05 m, spring rate 15900 N/m), filtered with
  * time constant T * 2^11; table i hands over to
  * i + 1 above up_above (its upper edge + 10 kg), to i - 1 below
- * down_below. Dwell 500, warm-up 300 and crossfade 200 periods. */
+ * down_below; it sees the deflection from defl_offset, the static deflection of its band's
+ * centre car. Dwell 500, warm-up 300 and crossfade 200 periods. */
 #include "controller_schedule.h"
 
 #include "controller_tables.h"
@@ -149,9 +150,9 @@ static const ctrl_tables_t band2 = {
 };
 
 static const sched_band_t bands[SCHED_TABLE_COUNT] = {
-    {&band0, -1966080, (-2147483647 - 1)},
-    {&band1, 3276800, -3276800},
-    {&band2, 2147483647, 1966080},
+    {&band0, 4936, -1966080, (-2147483647 - 1)},
+    {&band1, 0, 3276800, -3276800},
+    {&band2, -4936, 2147483647, 1966080},
 };
 
 const sched_tables_t ctrl_schedule = {

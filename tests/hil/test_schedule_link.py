@@ -30,7 +30,8 @@ def scheduled_design(vehicle) -> dict:
         dc = DiscreteController("c1", *(np.array(c[k], float) for k in "ABCDE"), vehicle.dt)
         tables.append(quantize(dc, (1e-5, 0.002), 0.1, 15000).tables.to_json())
     gain = 1 << 32
-    doc["schedule"] = {"tables": tables, "up_above": [50 << 16, (1 << 31) - 1],
+    doc["schedule"] = {"tables": tables, "defl_offset": [0, -3000],
+                       "up_above": [50 << 16, (1 << 31) - 1],
                        "down_below": [-(1 << 31), 30 << 16],
                        "defl_gain": round(-vehicle.ks * 1e-5 / vehicle.g * gain),
                        "force_gain": round(0.1 / vehicle.g * gain), "initial": 0,
