@@ -40,8 +40,7 @@ typedef struct {
     int32_t force_raw;              /* last commanded force (0.1 N), |force_raw| <= Fmax */
     int32_t ramp_step_raw;          /* fail-safe decrement per period */
     uint8_t echo_counter;           /* alive counter of the sensor frame being answered */
-    uint8_t steps_in_gap;           /* wrong-CRC frames and own silent periods since the receiver's
-                             reference counter moved */
+    uint8_t steps_in_gap;           /* wrong-CRC frames, own periods since the reference moved */
     uint8_t steps_to_status;
     uint32_t last_frame_us; /* time of the last sensor frame (watchdog) */
     uint32_t last_tick_us;

@@ -43,6 +43,7 @@ class Driver:
         self.forces: list[int] = []
         self.statuses: list[tuple[int, object]] = []
         self.last_good: tuple[bytes, int] | None = None
+        self.own: list[int] = []  # ForceCmds of the ECU's own periods in a silence
 
     def _note_status(self) -> None:
         status = self.link.last_status
@@ -120,8 +121,13 @@ def inject_out_of_range(d: Driver) -> int:
 
 
 def inject_silence(d: Driver) -> int:
-    """No frame for 5 silence timeouts: the watchdog reports at once, without a frame."""
-    time.sleep(5 * SILENCE_TIMEOUT_MS / 1000)
+    """No frame for the silence timeout and 0.3 s more: the watchdog reports at once, without a
+    frame, and the ECU ramps the force on its own periods (ForceCmds that answer no frame)."""
+    end = time.monotonic() + SILENCE_TIMEOUT_MS / 1000 + 0.3
+    while (left := end - time.monotonic()) > 0:
+        reply = d.link.receive(min(left, 0.05))
+        if reply is not None:
+            d.own.append(reply.force_raw)
     return 0
 
 
@@ -157,6 +163,10 @@ def test_fault_failsafe_ramp_and_recovery(fault, can_iface, ecu_binary, tmp_path
     assert failsafe.fault_flags & FAULT_BITS[flag], failsafe
     assert failsafe.rejected_frames - rejected_before == rejected
 
+    if fault == "silence":  # the ECU ramped on its own periods, one ForceCmd each, within 20
+        own = [abs(f) for f in d.own]
+        assert own[0] < abs(forces[trip - 1]) and own == sorted(own, reverse=True), own[:25]
+        assert own[RAMP_PERIODS - 1] == 0 and len(own) > 100, own[:25]
     # The ramp: |force| never grows and reaches 0 within 20 periods of the fault ...
     ramp = [abs(f) for f in forces[trip:trip + RAMP_PERIODS]]
     assert ramp == sorted(ramp, reverse=True) and ramp[-1] == 0, forces[trip - 2:trip + 22]
