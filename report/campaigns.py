@@ -29,12 +29,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from codegen.files import write_json
-from codegen.inputs.vehicle import Vehicle
+from codegen.inputs.vehicle import Vehicle, load_vehicle
 from hil import cli
 from hil.can.ecu_process import DEFAULT_BINARY
 from hil.sim import scenarios
 from hil.sim.controllers import Design
-from hil.sim.run import add_reference
+from hil.sim.run import RunError, add_reference
 from hil.sim.sensors import SensorSet
 from hil.vm import GUEST_IFACE
 from report import sources
@@ -105,8 +105,9 @@ def session_argv(jobs: Sequence[str], vehicle: Path, design: Path, build: Path) 
 
 def finish_robust_argv(vehicle: Path, design: Path, build: Path) -> list[str]:
     """robust's in-process sweep on the host, with the firmware runs of the session."""
-    return [sys.executable, "-m", "hil", "robust", "--bus-done", "--vehicle", str(vehicle),
-            "--design", str(design), "--out", str(build / "hil" / "robust"), "--no-plots"]
+    return [sys.executable, "-m", "hil", "robust", "--bus-done", "--vehicle",
+            str(vehicle.resolve()), "--design", str(design.resolve()), "--out",
+            str(build / "hil" / "robust"), "--no-plots"]
 
 
 def stamp(build: Path, names: Sequence[str], digest: str) -> None:
@@ -137,6 +138,9 @@ def bring_up_to_date(build: Path, vehicle: Vehicle, design: Design, design_path:
         return sources.headline_runs(build, reference, vehicle.sha256, durations)
 
     found, why = headline()
+    if any(doc.get("reference") is None for doc in found.values()):
+        add_references(build, vehicle, design)
+        found, why = headline()
     digest = inputs_sha256(vehicle.path, design_path)
     todo = stale(build, digest)
     jobs = (["demo"] if why else []) + list(todo)
@@ -151,12 +155,7 @@ def bring_up_to_date(build: Path, vehicle: Vehicle, design: Design, design_path:
     started = time.time()
     code = run(session_argv(jobs, vehicle.path, design_path, build))
     if "demo" in jobs:
-        sensors = SensorSet.from_vehicle(vehicle)
-        for name in sources.HEADLINE:
-            out = build / "hil" / name
-            if _made_since(out / "metrics.json", started):
-                add_reference(out, scenarios.build(name, vehicle), vehicle, design.link("float"),
-                              sensors)
+        add_references(build, vehicle, design)
     if "robust" in jobs and code == 0:
         code = run(finish_robust_argv(vehicle.path, design_path, build))
     made = [name for name in todo if _made_since(build / CAMPAIGNS[name], started)]
@@ -166,6 +165,26 @@ def bring_up_to_date(build: Path, vehicle: Vehicle, design: Design, design_path:
     found, why = headline()
     failure = f"the bus session failed (exit {code})" if why else None
     return BusWork(sources.firmware_runs(found, why, failure), how)
+
+
+def add_references(build: Path, vehicle: Vehicle, design: Design) -> None:
+    """The float design beside each headline firmware run that has none (the guest leaves it to
+    the host, as ``python -m hil demo`` does after its VM)."""
+    # the run names its car by the vehicle file the guest was given: the resolved path
+    car = load_vehicle(Path(vehicle.path).resolve())
+    sensors = SensorSet.from_vehicle(car)
+    for name in sources.HEADLINE:
+        out = build / "hil" / name
+        try:
+            doc = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        if doc.get("controller") == "firmware" and doc.get("reference") is None:
+            try:
+                add_reference(out, scenarios.build(name, car), car, design.link("float"),
+                              sensors)
+            except RunError as exc:   # the document then says the comparison is missing
+                print(f"report: no float reference for {out}: {exc}", file=sys.stderr)
 
 
 def _made_since(path: Path, started: float) -> bool:

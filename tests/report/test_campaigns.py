@@ -27,7 +27,7 @@ def _headline(build: Path, sha: str) -> None:
         (build / "hil" / name).mkdir(parents=True, exist_ok=True)
         (build / "hil" / name / "metrics.json").write_text(json.dumps(
             {"controller": "firmware", "vehicle": {"sha256": sha}, "seed": 0, "duration_s": 20.0,
-             "rms": REF, "peak": {}}))
+             "rms": REF, "peak": {}, "reference": {"rel_err": 0.0}}))
 
 
 def _campaign(build: Path, name: str) -> None:
