@@ -72,7 +72,8 @@ def test_golden_cli_writes_the_csv_files(tmp_path, reuse_design):
                      "--build-dir", str(tmp_path / "b")]) == 0
     names = sorted(p.name for p in golden.iterdir())
     assert names == ["random_int16.csv", "random_road.csv", "saturating.csv",
-                     "square_fullscale.csv", "square_in_range.csv", "step.csv"]
+                     "schedule_payload_step.csv", "square_fullscale.csv", "square_in_range.csv",
+                     "step.csv"]
     lines = (golden / "step.csv").read_text().splitlines()
     assert lines[0] == "defl_raw,acc_raw,force_raw,force_float_N" and len(lines) == 2001
     assert cli.main(["--reports-only", "--vehicle", str(tmp_path / "none.toml"),
@@ -90,7 +91,9 @@ def test_write_then_check_then_stale(tmp_path, capsys, reuse_design):
     out, build = tmp_path / "generated", tmp_path / "build"
     args = ["--out", str(out), "--build-dir", str(build), "--quiet"]
     assert cli.main(args) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["controller_tables.c", "controller_tables.h",
+    assert sorted(p.name for p in out.iterdir()) == ["controller_schedule.c",
+                                                     "controller_schedule.h",
+                                                     "controller_tables.c", "controller_tables.h",
                                                      "protocol_constants.h", "suspension.c",
                                                      "suspension.h"]
     assert cli.main([*args, "--check"]) == 0

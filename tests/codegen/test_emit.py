@@ -43,7 +43,8 @@ def files(paper_result):
 def test_render_is_deterministic_and_has_no_timestamp(paper_result, files):
     assert emit.render(paper_result) == files
     assert set(files) == {"controller_tables.h", "controller_tables.c", "suspension.h",
-                          "suspension.c", "protocol_constants.h"}
+                          "suspension.c", "protocol_constants.h", "controller_schedule.h",
+                          "controller_schedule.c"}
     for name, text in files.items():
         assert not DATE.search(text), name
         assert text.startswith("/* " + emit.BANNER_MARK), name

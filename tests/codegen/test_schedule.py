@@ -218,7 +218,8 @@ def test_emitted_schedule_compiles_and_holds_the_tables(paper_result, tmp_path):
     body = files["controller_schedule.c"]
     t = paper_result.schedule.tables
     assert f".filter_shift = {t.filter_shift}u" in body
-    assert str(t.heavier_below[0]) in body and str(t.lighter_above[2]) in body
+    assert str(t.up_above[0]) in body and str(t.down_below[2]) in body
+    assert f"{{&band2, {t.defl_offset[2]}, " in body
     assert "#define SCHED_TABLE_COUNT 3u" in files["controller_schedule.h"]
     subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wconversion",
                     "-Werror", "-Ifirmware/core", f"-I{tmp_path}", "-c",

@@ -172,13 +172,13 @@ def test_paper_box_actuator_and_requirements():
 
 def test_sections_are_optional_with_stated_defaults():
     text = PAPER
-    for section in ("uncertainty", "actuator", "requirements"):
+    for section in ("schedule", "uncertainty", "actuator", "requirements"):
         lines = text.splitlines()
         start = lines.index(f"[{section}]")
         end = next(i for i in range(start + 1, len(lines)) if lines[i].startswith("["))
         text = "\n".join(lines[:start] + lines[end:]) + "\n"
     v = parse_vehicle(text, NAME)
-    assert v.uncertainty is None
+    assert v.uncertainty is None and v.schedule is None
     assert v.actuator.bandwidth_hz == float("inf") and v.actuator.delay_samples == 0
     assert v.requirements.disk_margin == 0.5 and v.requirements.extra_delay_samples == 2
 
@@ -225,7 +225,9 @@ def test_box_vertices_and_interior_points():
 def test_air_spring_keeps_the_body_frequency():
     from codegen.model.variants import variant
 
-    v = parse_vehicle(_with("uncertainty", "spring_law", '"air"'), NAME)
+    text = _with("uncertainty", "spring_law", '"air"')
+    text = text[:text.index("[schedule]")] + text[text.index("[actuator]"):]  # needs a coil
+    v = parse_vehicle(text, NAME)
     heavy, light = variant(v, 420.0), variant(v, 180.0)
     assert heavy.ks / heavy.ms == pytest.approx(v.ks / v.ms)
     assert light.ks / light.ms == pytest.approx(v.ks / v.ms)
