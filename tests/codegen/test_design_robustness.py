@@ -41,10 +41,10 @@ def _single_thread_blas():
 
 def make_vehicle(tmp_path: Path, name: str, **values: float) -> Path:
     """The paper vehicle file with some [vehicle] values replaced, the nominal car only (no
-    [uncertainty]: the paper's payload range is not this car's; tests/codegen/test_robust_design.py
-    covers the box)."""
-    text = re.sub(r"^\[uncertainty\]\n(?:[^\[\n].*\n|\n)*", "", DEFAULT_VEHICLE.read_text(),
-                  flags=re.MULTILINE)
+    [uncertainty] nor the [schedule] that splits it: the paper's payload range is not this car's;
+    tests/codegen/test_robust_design.py covers the box)."""
+    text = re.sub(r"^\[(uncertainty|schedule)\]\n(?:[^\[\n].*\n|\n)*", "",
+                  DEFAULT_VEHICLE.read_text(), flags=re.MULTILINE)
     for key, value in values.items():
         text, count = re.subn(rf"^{key} = [0-9.]+", f"{key} = {float(value)!r}", text,
                               flags=re.MULTILINE)

@@ -131,7 +131,9 @@ def test_robustness_report(paper_result):
 def test_impossible_requirement_exits_3_naming_it(tmp_path, capsys):
     """Ride-height levelling needs integral action, which no design has: every candidate sags
     on the payload vertices, and the failure names the requirement and the car."""
-    text = DEFAULT_VEHICLE.read_text()
+    # one table: the load schedule's bands would be refused the same way, three times over
+    text = re.sub(r"^\[schedule\]\n(?:[^\[\n].*\n|\n)*", "", DEFAULT_VEHICLE.read_text(),
+                  flags=re.MULTILINE)
     for pattern, value in ((r"static_stiffness = \S+", 'static_stiffness = "levelling"'),
                            (r"max_evaluations = \S+", "max_evaluations = 64"),
                            (r"sprung_mass_kg = \[.*?\]", "sprung_mass_kg = [290.0, 320.0]"),
