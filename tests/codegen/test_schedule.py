@@ -241,3 +241,22 @@ def test_design_json_and_reports_carry_the_schedule(paper_result):
         lo, hi = paper_result.vehicle.schedule.bands[car["table"]]
         assert lo <= car["sprung_mass_kg"] <= hi
         assert car["table"] in car["tables_possible"]
+
+
+def test_band_refusal_names_the_band(monkeypatch):
+    """A band whose design is refused fails naming the band besides the requirement and car."""
+    from codegen.synthesis import design
+    from codegen.synthesis.hinf import SynthesisError
+    from codegen.synthesis.schedule import design_band
+
+    seen = []
+
+    def refuse(vehicle, _say):
+        seen.append((vehicle.ms, vehicle.uncertainty.sprung_mass_range))
+        raise SynthesisError("c1: no candidate: random_road on car 'ms 420 kg': tyre load")
+
+    monkeypatch.setattr(design, "design_all", refuse)
+    with pytest.raises(SynthesisError, match=r"^band 2 \(340-420 kg\): c1: no candidate: "
+                                             r"random_road on car 'ms 420 kg'"):
+        design_band(load_vehicle(), 2)
+    assert seen == [(380.0, pytest.approx((327.0, 420.0)))]
