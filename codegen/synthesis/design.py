@@ -53,6 +53,9 @@ __all__ = ["DesignResult", "ObserverController", "design_all"]
 PAPER_GAIN = 1e4 * np.array([[1.6783, 0.0823, 0.0015, 0.0981, 0.0160]])
 
 
+DESIGNS = ("c1", "c2", "lqg")   # what design_all designs, in this order
+
+
 @dataclass(frozen=True)
 class DesignResult:
     """Everything the rest of the tool chain needs from the design (see ``summary``)."""
@@ -165,10 +168,18 @@ def design_all(vehicle: Vehicle, progress: Callable[[str], None] = print) -> Des
     # Thousands of 5–20-state solves: multi-threaded BLAS only adds hand-over cost, and on a
     # loaded 2-core machine its spinning threads made a 14×14 triangular solve 300× slower.
     with threadpool_limits(limits=1, user_api="blas"):
-        return _design_all(vehicle, progress)
+        return _design_all(vehicle, progress, DESIGNS)
 
 
-def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResult:
+def design_c1(vehicle: Vehicle, progress: Callable[[str], None] = print) -> DesignResult:
+    """:func:`design_all` for C1 alone (the same search, bound, reduction and checks; a load
+    schedule emits only C1 per band, so its band designs skip C2 and LQG)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _design_all(vehicle, progress, ("c1",))
+
+
+def _design_all(vehicle: Vehicle, progress: Callable[[str], None],
+                names: tuple[str, ...]) -> DesignResult:
     d = vehicle.design
     # The car with its actuator lag and delay (Padé) at the design road: what every design is
     # synthesised on (with the body load) and assessed with; codegen.analysis.robustness.
@@ -216,7 +227,8 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
                             "searched for the limits on every car of the box"),
     }
     results: dict[str, SearchResult] = {}
-    for name, (levels, filt, description) in specs.items():
+    for name in names:
+        levels, filt, description = specs[name]
         progress(f"design {name}: searching z2 weights"
                  + (" and gamma back-off" if levels else ""))
         synth = _hinf_synthesiser(synthesis_plant, rel_tol, filt, name, description)
@@ -229,11 +241,12 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None]) -> DesignResu
                   for name, r in results.items()}
     controllers = {name: r.controller for name, r in reductions.items()}
     searches = {k: _search_json(r) for k, r in results.items()}
-    searches["lqg"]["bound"] = (
-        {"failed": bound_failure} if bound is None else
-        {"weights": bound.weights, "multipliers": bound.multipliers,
-         "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
-         "iterations": bound.iterations})
+    if "lqg" in searches:
+        searches["lqg"]["bound"] = (
+            {"failed": bound_failure} if bound is None else
+            {"weights": bound.weights, "multipliers": bound.multipliers,
+             "rms_body_acc_m_s2": bound.rms_body_acc, "duality_gap": bound.duality_gap,
+             "iterations": bound.iterations})
     c1 = results["c1"].best
     gp_c1 = weighted_plant(synthesis_plant, c1.weights)
     checks: dict[str, object] = {

@@ -1,19 +1,18 @@
 """Load-scheduled design: one C1 per payload band of ``[schedule]`` (docs/design.md, "Load
 scheduling").
 
-Band ``i`` with edges ``[lo, hi]`` gets the whole design of :func:`codegen.synthesis.design.
-design_all` (the same search, checks and refusals) on the vehicle whose nominal sprung mass is the
-band's centre and whose box is restricted to the masses where the ECU may run that table, every
-other tolerance in full. The ECU estimates the payload from the filtered static deflection
-``d = −(m − m_ref) g / (ks − k0)`` (``m_ref`` the file's nominal mass, where the deflection
-sensor reads zero; ``k0`` the active table's DC gain from deflection to force) and keeps the
-table while the estimate ``m̂`` stays within ``[lo − h, hi + h]`` (``h`` the hysteresis). A real
-spring rate ``ks (1 + δ tol)``, ``|δ| ≤ 1``, maps a true mass ``m`` to the estimate
-``m̂ − m_ref = (m − m_ref) (ks − k0) / (ks (1 + δ tol) − k0)``; with ``k0 ≤ 0`` (the static-stiffness
-requirement) that factor lies in ``[1 / (1 + tol), 1 / (1 − tol)]``, so the true masses a table
-serves are ``m_ref + (m̂ − m_ref) r``, ``r ∈ [1 − tol, 1 + tol]``, over ``m̂ ∈ [lo − h, hi + h]``
-(:func:`service_range`), clipped to the outer edges.
-"""
+Band ``i`` with edges ``[lo, hi]`` gets the C1 design of :func:`codegen.synthesis.design.
+design_c1` (the search, checks and refusals of design_all) on the vehicle whose nominal sprung mass
+is the band's centre and whose box is restricted to the masses where the ECU may run that table,
+every other tolerance in full. The ECU estimates the payload from the filtered static deflection
+``d = −(m − m_ref) g / (ks − k0)`` (``m_ref`` the file's nominal mass, where the deflection sensor
+reads zero; ``k0`` the active table's DC gain from deflection to force) and keeps the table while
+the estimate ``m̂`` stays within ``[lo − h, hi + h]`` (``h`` the hysteresis). A real spring rate
+``ks (1 + δ tol)``, ``|δ| ≤ 1``, maps a true mass ``m`` to the estimate ``m̂ − m_ref = (m − m_ref)
+(ks − k0) / (ks (1 + δ tol) − k0)``; with ``k0 ≤ 0`` (the static-stiffness requirement) that factor
+lies in ``[1 / (1 + tol), 1 / (1 − tol)]``, so the true masses a table serves are ``m_ref + (m̂ −
+m_ref) r``, ``r ∈ [1 − tol, 1 + tol]``, over ``m̂ ∈ [lo − h, hi + h]`` (:func:`service_range`),
+clipped to the outer edges."""
 
 from __future__ import annotations
 
@@ -60,13 +59,13 @@ def band_vehicle(vehicle: Vehicle, band: int) -> Vehicle:
 
 def design_band(vehicle: Vehicle, band: int,
                 progress: Callable[[str], None] | None = None) -> DesignResult:
-    """:func:`codegen.synthesis.design.design_all` on :func:`band_vehicle`; a refusal names the
+    """:func:`codegen.synthesis.design.design_c1` on :func:`band_vehicle`; a refusal names the
     band besides the requirement and the car."""
     label = band_label(vehicle, band)
     say = progress or (lambda _msg: None)
     try:
         # through the module: a design patched in by a caller (tests) serves the bands too
-        return design.design_all(band_vehicle(vehicle, band), lambda msg: say(f"{label}: {msg}"))
+        return design.design_c1(band_vehicle(vehicle, band), lambda msg: say(f"{label}: {msg}"))
     except SynthesisError as exc:
         raise SynthesisError(f"{label}: {exc}") from exc
 

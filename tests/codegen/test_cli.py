@@ -21,6 +21,7 @@ REPO = Path(__file__).resolve().parents[2]
 def reuse_design(monkeypatch, paper_design):
     """The CLI runs the full back end; only the (slow) design is taken from the session."""
     monkeypatch.setattr("codegen.synthesis.design.design_all", lambda _vehicle, _say: paper_design)
+    monkeypatch.setattr("codegen.synthesis.design.design_c1", lambda _vehicle, _say: paper_design)
 
 
 def test_help_documents_every_option():

@@ -255,7 +255,7 @@ def test_band_refusal_names_the_band(monkeypatch):
         seen.append((vehicle.ms, vehicle.uncertainty.sprung_mass_range))
         raise SynthesisError("c1: no candidate: random_road on car 'ms 420 kg': tyre load")
 
-    monkeypatch.setattr(design, "design_all", refuse)
+    monkeypatch.setattr(design, "design_c1", refuse)
     with pytest.raises(SynthesisError, match=r"^band 2 \(340-420 kg\): c1: no candidate: "
                                              r"random_road on car 'ms 420 kg'"):
         design_band(load_vehicle(), 2)
