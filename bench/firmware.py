@@ -82,7 +82,8 @@ def _function(title: str) -> str:
 
 
 def call_graph(texts: list[str]) -> tuple[dict[str, int], dict[str, set[str]]]:
-    """Frame sizes and call edges from GCC ``.ci`` (VCG) files; refuses dynamic frames."""
+    """Frame sizes and call edges from GCC ``.ci`` (VCG) files. A ``dynamic,bounded`` frame
+    counts with the bound GCC gives; an unbounded ``dynamic`` frame is refused."""
     frames: dict[str, int] = {}
     edges: dict[str, set[str]] = {}
     for text in texts:
@@ -90,7 +91,7 @@ def call_graph(texts: list[str]) -> tuple[dict[str, int], dict[str, set[str]]]:
             m = _FRAME.search(label)
             if m is None:
                 continue  # a function defined elsewhere
-            if m.group(2) != "static":
+            if m.group(2) not in ("static", "dynamic,bounded"):
                 raise ValueError(f"stack: {_function(title)} has a {m.group(2)} frame")
             frames[_function(title)] = int(m.group(1))
         for source, target in _EDGE.findall(text):
