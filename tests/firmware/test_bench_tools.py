@@ -76,8 +76,10 @@ def test_worst_stack_refuses_unknown_dynamic_and_recursive():
     frames, edges = bench_report.call_graph(GRAPH + [_edge("b.c:small", "memcpy")])
     with pytest.raises(ValueError, match="memcpy"):
         bench_report.worst_stack("ecu_on_frame", frames, edges)
-    with pytest.raises(ValueError, match="dynamic"):
-        bench_report.call_graph([_node("c.c:f", 16, "dynamic,bounded")])
+    # GCC gives the bound of a dynamic,bounded frame: it counts; an unbounded one is refused
+    assert bench_report.call_graph([_node("c.c:f", 192, "dynamic,bounded")])[0] == {"f": 192}
+    with pytest.raises(ValueError, match="f has a dynamic frame"):
+        bench_report.call_graph([_node("c.c:f", 16, "dynamic")])
     frames, edges = bench_report.call_graph(GRAPH + [_edge("b.c:ctrl_step", "a.c:run_period")])
     with pytest.raises(ValueError, match="recursion"):
         bench_report.worst_stack("ecu_on_frame", frames, edges)
