@@ -160,6 +160,7 @@ def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypat
                         lambda choice: "vm" if choice == "auto" else choice)
     monkeypatch.setattr(can_link, "firmware_link", fake_firmware)
     monkeypatch.setattr(vm, "reexec_in_vm", fake_vm)
+    monkeypatch.setattr(cli, "BUILD", tmp_path)   # the demo below writes its default outputs here
     out = tmp_path / "fw"
     code, stdout, _ = run_cli(["run", "--scenario", "bump", "--design", str(design_path),
                                "--duration", "0.3", "--out", str(out)], capsys)
