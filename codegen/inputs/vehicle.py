@@ -83,10 +83,14 @@ UNCERTAINTY_FIELDS: tuple[Field, ...] = (
     Field("uncertainty", "tire_stiffness_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
     Field("uncertainty", "unsprung_mass_tolerance", 0.0, 0.9, low_inclusive=True, default=0.0),
     Field("uncertainty", "interior_points", 0.0, 1000.0, low_inclusive=True, default=0.0),
+    # inf: no shorter delay than [actuator] delay_samples
+    Field("uncertainty", "shortest_delay_samples", 0.0, 100.0, low_inclusive=True,
+          default=math.inf),
 )
 # [actuator]: what sits between the commanded and the applied force. Absent: ideal and immediate.
+BANDWIDTH_MAX_HZ = 1e5
 ACTUATOR_FIELDS: tuple[Field, ...] = (
-    Field("actuator", "bandwidth_hz", 0.0, 1e5, default=math.inf),
+    Field("actuator", "bandwidth_hz", 0.0, BANDWIDTH_MAX_HZ, default=math.inf),
     Field("actuator", "delay_samples", 0.0, 100.0, low_inclusive=True, default=0.0),
     Field("actuator", "force_rate_limit_N_per_s", 0.0, 1e9, default=math.inf),
 )
@@ -109,7 +113,7 @@ SPRING_LAWS = ("coil", "air")
 STATIC_STIFFNESS = ("passive", "levelling")
 DEFAULT_BACKOFFS = (0.01, 0.02, 0.05, 0.1, 0.2)
 LIST_FIELDS = {("design", "gamma_backoffs"), ("uncertainty", "sprung_mass_kg"),
-               ("schedule", "sprung_mass_kg")}
+               ("uncertainty", "actuator_bandwidth_hz"), ("schedule", "sprung_mass_kg")}
 STRING_FIELDS: dict[tuple[str, str], str | None] = {
     ("road", "design_class"): None,
     ("uncertainty", "spring_law"): "coil",
@@ -135,6 +139,9 @@ class Uncertainty:
     ``spring_law`` "coil": the spring rate does not depend on the load; "air": the rate scales with
     the sprung mass (constant body frequency): ks = ks_nominal ms / ms_nominal, then the tolerance.
     ``interior_points``: seeded random points inside the box checked besides its vertices.
+    ``actuator_bandwidth_hz``: (slowest, fastest) first-order actuator the car may have, around
+    [actuator] bandwidth_hz (None: that bandwidth only). ``shortest_delay_samples``: the transport
+    delay may be this much shorter than [actuator] delay_samples (a quiet bus; None: never).
     """
 
     sprung_mass_range: tuple[float, float]
@@ -144,6 +151,8 @@ class Uncertainty:
     tire_stiffness: float = 0.0
     unsprung_mass: float = 0.0
     interior_points: int = 0
+    actuator_bandwidth_hz: tuple[float, float] | None = None
+    shortest_delay_samples: int | None = None
 
 
 @dataclass(frozen=True)
@@ -357,7 +366,8 @@ def _integer(path: Path, where: str, value: float) -> int:
     return int(value)
 
 
-def _uncertainty(path: Path, doc: dict[str, Any], ms: float, mu: float) -> Uncertainty | None:
+def _uncertainty(path: Path, doc: dict[str, Any], ms: float, mu: float,
+                 actuator: Actuator) -> Uncertainty | None:
     """Validated [uncertainty]; None when the section is absent."""
     table = _lookup(doc, "uncertainty")
     if table is None:
@@ -381,7 +391,42 @@ def _uncertainty(path: Path, doc: dict[str, Any], ms: float, mu: float) -> Uncer
                     num["unsprung_mass_tolerance"])
     return Uncertainty((lo, hi), law, num["spring_rate_tolerance"], num["damping_tolerance"],
                        num["tire_stiffness_tolerance"], num["unsprung_mass_tolerance"],
-                       _integer(path, "[uncertainty] interior_points", num["interior_points"]))
+                       _integer(path, "[uncertainty] interior_points", num["interior_points"]),
+                       _bandwidth_range(path, table, actuator),
+                       _shortest_delay(path, num["shortest_delay_samples"], actuator))
+
+
+def _shortest_delay(path: Path, value: float, actuator: Actuator) -> int | None:
+    """[uncertainty] shortest_delay_samples: an integer no longer than [actuator] delay_samples."""
+    if math.isinf(value):
+        return None
+    where = "[uncertainty] shortest_delay_samples"
+    shortest = _integer(path, where, value)
+    if shortest > actuator.delay_samples:
+        raise _fail(path, where, f"must be <= [actuator] delay_samples = "
+                    f"{actuator.delay_samples}", shortest)
+    return shortest
+
+
+def _bandwidth_range(path: Path, table: dict[str, Any],
+                     actuator: Actuator) -> tuple[float, float] | None:
+    """[uncertainty] actuator_bandwidth_hz = [slowest, fastest] around the [actuator] one."""
+    if "actuator_bandwidth_hz" not in table:
+        return None
+    where, rng = "[uncertainty] actuator_bandwidth_hz", table["actuator_bandwidth_hz"]
+    if (not isinstance(rng, list) or len(rng) != 2
+            or any(isinstance(v, bool) or not isinstance(v, int | float) for v in rng)):
+        raise _fail(path, where, "must be [slowest, fastest] in Hz", rng)
+    lo, hi = (float(v) for v in rng)
+    nominal = actuator.bandwidth_hz
+    if math.isinf(nominal):
+        raise _fail(path, where, "needs a finite [actuator] bandwidth_hz (the nominal actuator "
+                    "inside the range)", rng)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= nominal <= hi
+            <= BANDWIDTH_MAX_HZ):
+        raise _fail(path, where, f"must satisfy 0 < slowest <= [actuator] bandwidth_hz = "
+                    f"{nominal:g} <= fastest <= {BANDWIDTH_MAX_HZ:g}", rng)
+    return lo, hi
 
 
 def _actuator(path: Path, doc: dict[str, Any]) -> Actuator:
@@ -475,7 +520,8 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
         raise _fail(path, "[sensors.suspension_deflection] full_scale_m",
                     f"must cover the stroke limit max_stroke_m = {s_max:g}", defl_fs)
 
-    uncertainty = _uncertainty(path, doc, ms, mu)
+    actuator = _actuator(path, doc)
+    uncertainty = _uncertainty(path, doc, ms, mu, actuator)
     return Vehicle(
         path=path,
         sha256=hashlib.sha256(text.encode()).hexdigest(),
@@ -499,7 +545,7 @@ def parse_vehicle(text: str, path: Path) -> Vehicle:
                                    num[("sensors.body_acceleration", "noise_rms_m_per_s2")]),
         design=_design(path, doc),
         uncertainty=uncertainty,
-        actuator=_actuator(path, doc),
+        actuator=actuator,
         requirements=_requirements(path, doc),
         schedule=_schedule(path, doc, uncertainty, 1.0 / rate),
     )

@@ -42,6 +42,10 @@ def snapshot(path: Path) -> dict[str, bytes]:
     (("full_scale_m_per_s2 = 40.0", "full_scale_m_per_s2 = 45.0"),
      "[sensors.body_acceleration] full_scale_m_per_s2"),
     (("[limits]", "[limits]\nmax_forse_N = 3"), "max_forse_N"),
+    (("actuator_bandwidth_hz = [12.0, 100.0]", "actuator_bandwidth_hz = [30.0, 100.0]"),
+     "[uncertainty] actuator_bandwidth_hz"),
+    (("shortest_delay_samples = 1", "shortest_delay_samples = 3"),
+     "[uncertainty] shortest_delay_samples"),
 ])
 def test_bad_vehicle_exit_2_names_field_and_writes_nothing(tmp_path, capsys, edit, field):
     vehicle = tmp_path / "bad.toml"

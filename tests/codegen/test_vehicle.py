@@ -13,10 +13,10 @@ PAPER = DEFAULT_VEHICLE.read_text(encoding="utf-8")
 NAME = Path("test.toml")
 
 
-def _with(section: str, key: str, value: str | None) -> str:
-    """The paper file with ``key`` in ``[section]`` set to ``value`` (None: removed, or added
-    at the top of the section when absent)."""
-    lines = PAPER.splitlines()
+def _with(section: str, key: str, value: str | None, text: str = PAPER) -> str:
+    """``text`` (the paper file) with ``key`` in ``[section]`` set to ``value`` (None: removed,
+    or added at the top of the section when absent)."""
+    lines = text.splitlines()
     start = lines.index(f"[{section}]")
     end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     for i in range(start + 1, end):
@@ -165,6 +165,8 @@ def test_paper_box_actuator_and_requirements():
     assert v.uncertainty.sprung_mass_range == (180.0, 420.0)
     assert (v.uncertainty.spring_law, v.uncertainty.spring_rate) == ("coil", 0.10)
     assert (v.actuator.bandwidth_hz, v.actuator.delay_samples) == (20.0, 2)
+    assert v.uncertainty.actuator_bandwidth_hz == (12.0, 100.0)
+    assert v.uncertainty.shortest_delay_samples == 1
     assert v.actuator.force_rate_limit == float("inf")
     assert (v.requirements.disk_margin, v.requirements.extra_delay_samples,
             v.requirements.static_stiffness) == (0.5, 2, "passive")
@@ -194,6 +196,26 @@ def test_sections_are_optional_with_stated_defaults():
     ("uncertainty", "damping_tolerance", "1.5", ("[uncertainty] damping_tolerance",)),
     ("uncertainty", "interior_points", "2.5", ("[uncertainty] interior_points", "integer")),
     ("uncertainty", "stiffness_scale", "1.0", ("[uncertainty] stiffness_scale", "known field")),
+    ("uncertainty", "actuator_bandwidth_hz", "[100.0, 12.0]",
+     ("[uncertainty] actuator_bandwidth_hz", "slowest <= [actuator] bandwidth_hz = 20")),
+    ("uncertainty", "actuator_bandwidth_hz", "[25.0, 100.0]",
+     ("[uncertainty] actuator_bandwidth_hz", "[25.0, 100.0]")),
+    ("uncertainty", "actuator_bandwidth_hz", "[0.0, 100.0]",
+     ("[uncertainty] actuator_bandwidth_hz", "0 < slowest")),
+    ("uncertainty", "actuator_bandwidth_hz", "[12.0, 1e6]",
+     ("[uncertainty] actuator_bandwidth_hz", "fastest <= 100000")),
+    ("uncertainty", "actuator_bandwidth_hz", "[12.0, inf]",
+     ("[uncertainty] actuator_bandwidth_hz",)),
+    ("uncertainty", "actuator_bandwidth_hz", "20.0",
+     ("[uncertainty] actuator_bandwidth_hz", "[slowest, fastest]")),
+    ("uncertainty", "actuator_bandwidth_hz", "[12.0, true]",
+     ("[uncertainty] actuator_bandwidth_hz", "[slowest, fastest]")),
+    ("uncertainty", "shortest_delay_samples", "1.5",
+     ("[uncertainty] shortest_delay_samples", "integer")),
+    ("uncertainty", "shortest_delay_samples", "-1",
+     ("[uncertainty] shortest_delay_samples", ">= 0")),
+    ("uncertainty", "shortest_delay_samples", "3",
+     ("[uncertainty] shortest_delay_samples", "<= [actuator] delay_samples = 2")),
     ("actuator", "bandwidth_hz", "0.0", ("[actuator] bandwidth_hz",)),
     ("actuator", "delay_samples", "1.5", ("[actuator] delay_samples", "integer")),
     ("actuator", "force_rate_limit_N_per_s", "-5.0", ("[actuator] force_rate_limit_N_per_s",)),
@@ -205,21 +227,40 @@ def test_box_actuator_requirement_errors_name_the_field(section, key, value, fra
     _rejects(_with(section, key, value), *fragments)
 
 
+def test_bandwidth_range_needs_a_finite_actuator():
+    text = _with("actuator", "bandwidth_hz", None)
+    _rejects(text, "[uncertainty] actuator_bandwidth_hz", "finite [actuator] bandwidth_hz")
+
+
+def test_actuator_axis_is_optional():
+    text = _with("uncertainty", "shortest_delay_samples", None)
+    v = parse_vehicle(_with("uncertainty", "actuator_bandwidth_hz", None, text), NAME)
+    assert v.uncertainty.actuator_bandwidth_hz is None
+    assert v.uncertainty.shortest_delay_samples is None
+
+
 def test_box_vertices_and_interior_points():
     from codegen.model.variants import box, interior, variant, vertices
 
     v = load_vehicle()
     corners = vertices(v)
-    assert len(corners) == 32  # mass, spring, damping, tyre, unsprung: every interval is open
+    # mass, spring, damping, tyre, unsprung, actuator bandwidth: every interval is open
+    assert len(corners) == 64
     assert {c.ms for c in corners} == {180.0, 420.0}
     assert {round(c.ks / v.ks, 12) for c in corners} == {0.9, 1.1}
     assert {round(c.kt / v.kt, 12) for c in corners} == {0.85, 1.15}
+    assert {c.vehicle(v).actuator.bandwidth_hz for c in corners} == {12.0, 100.0}
     inner = interior(v)
     assert len(inner) == 16 and inner == interior(v)  # seeded
     assert all(180 <= c.ms <= 420 and 0.9 * v.ks <= c.ks <= 1.1 * v.ks for c in inner)
-    assert len(box(v)) == 1 + 32 + 16
+    assert all(12.0 <= c.bandwidth_hz <= 100.0 for c in inner)
+    assert len(box(v)) == 1 + 64 + 16
     heavy = variant(v, 420.0).vehicle(v)
     assert heavy.ms == 420.0 and heavy.f_max == v.f_max and heavy.ks == v.ks
+    assert heavy.actuator == v.actuator
+    fast = variant(v, bandwidth=100.0).vehicle(v)
+    assert fast.actuator.bandwidth_hz == 100.0
+    assert fast.actuator.delay_samples == v.actuator.delay_samples
 
 
 def test_air_spring_keeps_the_body_frequency():
