@@ -247,7 +247,8 @@ def band_job(vehicle: Vehicle, proto: protocol.Protocol, index: int,
                                          f"{label}: c1")
     k0 = Box.deflection_dc_gain(tables_to_controller(best.tables, vehicle.dt, "c1"))
     stiffness = vehicle.ks - k0
-    return Band(index, label, bv, design, dc, best, qloop, stiffness, full_box_check(vehicle, ctrl))
+    return Band(index, label, bv, design, dc, best, qloop, stiffness,
+                full_box_check(vehicle, index, ctrl))
 
 
 def schedule_tables(vehicle: Vehicle, proto: protocol.Protocol, bands: tuple[Band, ...]

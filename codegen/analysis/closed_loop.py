@@ -30,8 +30,10 @@ LYAPUNOV_RESIDUAL_TOL = 1e-8
 # Physical quantities reported, in the order of Plant's z; the scale turns a z entry into SI units.
 QUANTITIES = ("body_acc_m_s2", "stroke_m", "tire_load_N", "force_N")
 LIMITED = QUANTITIES[1:]
+FORCE = QUANTITIES.index("force_N")
 # The ratio of the optional road-holding requirement ([design] tire_load_rms_max_vs_passive).
 TIRE_LOAD_VS_PASSIVE = "rms:tire_load_vs_passive"
+FREE_BLOCK = 100   # samples per product once a simulated loop runs free (simulate_many)
 
 
 @dataclass(frozen=True)
@@ -147,29 +149,51 @@ def simulate_many(loops: list[ClosedLoop], w: np.ndarray, dt: float) -> np.ndarr
         drives.append(w[:-1] @ (g1 - g2).T + w[1:] @ g2.T)
         cs.append(loop.C)
         ds.append(loop.D)
-    ad = np.array(ads)
+    ad, c = np.array(ads), np.array(cs)
     drive = np.array(drives)[..., None]
-    states = np.zeros((len(loops), len(w), n, 1))
-    for k in range(len(w) - 1):
+    # Stepped while the input moves; after its last non-zero sample the loop runs free,
+    # ξ_{k+j} = ad^j ξ_k, and is propagated FREE_BLOCK samples per product with the stacked
+    # powers [C ad; …; C ad^m; ad^m] (a bump is over in a tenth of the run).
+    moving = np.flatnonzero(np.any(w != 0, axis=1))
+    last = min(int(moving[-1]) + 1 if moving.size else 0, len(w) - 1)
+    states = np.zeros((len(loops), last + 1, n, 1))
+    for k in range(last):
         states[:, k + 1] = ad @ states[:, k] + drive[:, k]
-    states = states[..., 0]
-    return np.einsum("lkn,lzn->lkz", states, np.array(cs)) + np.einsum(
-        "kw,lzw->lkz", w, np.array(ds))
+    z = states[..., 0] @ c.transpose(0, 2, 1)
+    tail = len(w) - 1 - last
+    if tail:
+        m = min(FREE_BLOCK, tail)
+        powers = [ad]
+        for _ in range(m - 1):
+            powers.append(ad @ powers[-1])
+        stacked = np.concatenate([c @ p for p in powers] + [powers[-1]], axis=1)
+        nz, x, out = c.shape[1], states[:, -1], []
+        for _ in range(-(-tail // m)):
+            y = stacked @ x
+            out.append(y[:, :m * nz, 0].reshape(len(loops), m, nz))
+            x = y[:, m * nz:]
+        z = np.concatenate([z, *out], axis=1)[:, :len(w)]
+    return z + w @ np.array(ds).transpose(0, 2, 1)
 
 
 def bump_peaks(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, height: float,
-               length: float, speed: float, duration: float, dt: float) -> dict[str, float]:
+               length: float, speed: float, duration: float, dt: float,
+               static_force: float = 0.0) -> dict[str, float]:
     """Peak |body acc|, |stroke|, |dynamic tyre load|, |force| (SI) over the Eq. 30 bump.
 
     The road crosses the bump in ``length / speed`` s; ``duration`` must cover the settling after.
+    The force peak is of the whole force ``max_t |u_s + u(t)|``, ``u_s = static_force`` the force
+    the controller holds at rest on this car (0 at its design point).
     """
-    return bump_peaks_many([plant], ctrl, [vehicle], height, length, speed, duration, dt)[0]
+    return bump_peaks_many([plant], ctrl, [vehicle], height, length, speed, duration, dt,
+                           [static_force])[0]
 
 
 def bump_peaks_many(plants: list[Plant], ctrl: ObserverController, vehicles: list[Vehicle],
-                    height: float, length: float, speed: float, duration: float, dt: float
-                    ) -> list[dict[str, float]]:
-    """:func:`bump_peaks` of one controller on several cars (same road, same plant shape)."""
+                    height: float, length: float, speed: float, duration: float, dt: float,
+                    static_forces: list[float] | None = None) -> list[dict[str, float]]:
+    """:func:`bump_peaks` of one controller on several cars (same road, same plant shape);
+    ``static_forces`` one per car (None: all 0)."""
     if not duration > length / speed:
         raise ValueError(f"bump_peaks: duration {duration!r} s is shorter than the bump "
                          f"({length / speed:.3f} s)")
@@ -178,8 +202,11 @@ def bump_peaks_many(plants: list[Plant], ctrl: ObserverController, vehicles: lis
     w = np.zeros((len(t), plants[0].Bw.shape[1]))
     w[:, 0] = road_noise_for_profile(plants[0], zr, zr_dot)
     z = simulate_many([closed_loop(p, ctrl) for p in plants], w, dt)
-    return [dict(zip(QUANTITIES, map(float, np.max(np.abs(zi), axis=0) * output_scales(v)),
-                     strict=True)) for zi, v in zip(z, vehicles, strict=True)]
+    static = np.zeros((len(plants), len(QUANTITIES)))
+    if static_forces is not None:
+        static[:, FORCE] = static_forces
+    return [dict(zip(QUANTITIES, map(float, np.max(np.abs(zi * output_scales(v) + s), axis=0)),
+                     strict=True)) for zi, v, s in zip(z, vehicles, static, strict=True)]
 
 
 def passive_controller() -> ObserverController:
@@ -210,11 +237,14 @@ class Scenarios:
 
 @dataclass(frozen=True)
 class Assessment:
-    """RMS (random road), peaks (bump, None if not simulated) and limit ratios (≤ 1 passes)."""
+    """RMS (random road), peaks (bump, None if not simulated) and limit ratios (≤ 1 passes);
+    ``static_force_N``: the force the controller holds at rest on this car, inside the force
+    ratios and the force peak."""
 
     rms: dict[str, float]
     bump: dict[str, float] | None
     ratios: dict[str, float]
+    static_force_N: float = 0.0
 
     @property
     def worst(self) -> tuple[str, float]:
@@ -224,7 +254,8 @@ class Assessment:
 
     def to_json(self) -> dict:
         """Plain dict for summary.json."""
-        return {"rms": self.rms, "bump_peak": self.bump, "limit_ratios": self.ratios}
+        return {"rms": self.rms, "bump_peak": self.bump, "limit_ratios": self.ratios,
+                "static_force_N": self.static_force_N}
 
 
 def limits(vehicle: Vehicle) -> dict[str, float]:
@@ -234,17 +265,23 @@ def limits(vehicle: Vehicle) -> dict[str, float]:
 
 
 def assess(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, scenarios: Scenarios,
-           with_bump: bool = True, passive_rms: dict[str, float] | None = None) -> Assessment:
+           with_bump: bool = True, passive_rms: dict[str, float] | None = None,
+           static_force: float = 0.0) -> Assessment:
     """Random-road RMS and (optionally) bump peaks of a controller, with limit ratios.
 
-    Ratios: ``rms:<q> = rms_multiple · RMS(q) / limit(q)``, ``bump:<q> = peak(q) / limit(q)`` and,
-    with ``scenarios.tire_load_vs_passive = k``, ``rms:tire_load_vs_passive = RMS(load) /
+    Ratios: ``rms:<q> = (|s_q| + rms_multiple · RMS(q)) / limit(q)``, ``bump:<q> = max_t |s_q +
+    q(t)| / limit(q)``, with ``s_q`` the static part: ``static_force`` (N, the force the controller
+    holds at rest on this car, away from its design point) for the force, 0 for the rest (the
+    random road and the bump move about the car's rest) and, with
+    ``scenarios.tire_load_vs_passive = k``, ``rms:tire_load_vs_passive = RMS(load) /
     (k · RMS_passive(load))`` (:data:`TIRE_LOAD_VS_PASSIVE`). ``passive_rms``: the passive car's
     :func:`random_road_rms` on this plant when the caller has it (else it is computed).
     """
     rms = random_road_rms(plant, ctrl, vehicle)
     limit = limits(vehicle)
-    ratios = {f"rms:{q}": scenarios.rms_multiple * rms[q] / limit[q] for q in LIMITED}
+    static = {q: 0.0 for q in LIMITED} | {"force_N": abs(static_force)}
+    ratios = {f"rms:{q}": (static[q] + scenarios.rms_multiple * rms[q]) / limit[q]
+              for q in LIMITED}
     if scenarios.tire_load_vs_passive is not None:
         passive = passive_rms or random_road_rms(plant, passive_controller(), vehicle)
         ratios[TIRE_LOAD_VS_PASSIVE] = rms["tire_load_N"] / (
@@ -252,6 +289,7 @@ def assess(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, scenarios: 
     bump = None
     if with_bump:
         bump = bump_peaks(plant, ctrl, vehicle, scenarios.bump_height, scenarios.bump_length,
-                          scenarios.bump_speed, scenarios.bump_duration, scenarios.bump_step)
+                          scenarios.bump_speed, scenarios.bump_duration, scenarios.bump_step,
+                          static_force)
         ratios |= {f"bump:{q}": bump[q] / limit[q] for q in LIMITED}
-    return Assessment(rms, bump, ratios)
+    return Assessment(rms, bump, ratios, static_force)

@@ -7,10 +7,13 @@ a controller must pass, in this order (the first failure is the reason it is ref
    exact transport delay of ``delay_samples`` whole samples, the controller as the firmware runs
    it) has ``max|λ| ≤ SAMPLED_RADIUS_MAX``;
 2. **delay margin** — the same loop with 1 … ``extra_delay_samples`` more samples of delay is
-   still stable;
+   still stable, and so is it with every shorter delay down to ``[uncertainty]
+   shortest_delay_samples`` (a quiet bus);
 3. **random road** — ``rms_multiple · RMS ≤ limit`` for stroke, dynamic tyre load (that car's own
-   static load) and force, from the stationary covariance of the continuous loop (car, actuator
-   lag, Padé delay, the continuous controller; ``codegen.analysis.closed_loop.assess``), and,
+   static load) and ``|u_s| + rms_multiple · RMS ≤ limit`` for the force, ``u_s = k0 d_s`` the
+   force the controller holds at that car's static deflection ``d_s = −Δm g / (ks − k0)`` (below),
+   from the stationary covariance of the continuous loop (car, actuator lag, Padé delay, the
+   continuous controller; ``codegen.analysis.closed_loop.assess``), and,
    when the vehicle file asks for it (``[design] tire_load_rms_max_vs_passive = k``), RMS tyre
    load ≤ k × that car's passive RMS tyre load (``rms:tire_load_vs_passive``);
 4. **disk margin** — ``min_ω |1 + L(e^{jωT})| ≥ disk_margin``, the sampled loop broken at the
@@ -19,7 +22,11 @@ a controller must pass, in this order (the first failure is the reason it is ref
    with ``k0`` the controller's DC gain from deflection to force, is no worse than the passive
    ``Δm g / ks`` (``k0 ≤ 0``; ``static_stiffness = "passive"``) or, for ``"levelling"``, within
    ``LEVEL_TOL_M`` of zero (no design here has the integral action that needs: it fails);
-6. **bump** — the Eq. 30 bump peaks within the same limits.
+6. **bump** — the Eq. 30 bump peaks within the same limits, the force peak ``max_t |u_s + u(t)|``.
+
+Every car has its own actuator (``[uncertainty] actuator_bandwidth_hz``) in all of these, and the
+stability and delay margin also hold with the delay shortened down to
+``shortest_delay_samples``.
 
 Only the sampled loop has the exact delay, so stability and the margins are judged on it; the
 RMS and the bump come from the continuous loop so that they stay comparable with the design's
@@ -29,7 +36,7 @@ own figures (the Padé delay is within 0.2° of e^{−sτ} below the 20 Hz actua
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -88,6 +95,7 @@ class Car:
     plant: Plant                          # continuous, design form
     zoh: dz.DiscretePlant                 # sampled car, no transport delay
     sampled: tuple[dz.DiscretePlant, ...]  # delay_samples + 0, 1, …, extra_delay_samples
+    shorter: tuple[dz.DiscretePlant, ...]  # delay_samples − 1, …, shortest_delay_samples
     passive: Assessment
 
 
@@ -98,6 +106,7 @@ class CarResult:
     name: str
     spectral_radius: float
     delayed_radius: list[float]           # at 1 … extra_delay_samples extra samples
+    shorter_radius: list[float] = field(default_factory=list)  # 1, 2, … samples less delay
     assessment: Assessment | None = None
     disk_margin: float | None = None
     disk_margin_freq_rad_s: float | None = None
@@ -110,9 +119,11 @@ class CarResult:
         """A row of robustness.json."""
         out: dict = {"car": self.name, "spectral_radius": self.spectral_radius,
                      "spectral_radius_with_extra_delay": self.delayed_radius}
+        if self.shorter_radius:
+            out["spectral_radius_with_shorter_delay"] = self.shorter_radius
         if self.assessment is not None:
             a = self.assessment
-            out |= {"rms": a.rms, "limit_ratios": a.ratios,
+            out |= {"rms": a.rms, "limit_ratios": a.ratios, "static_force_N": a.static_force_N,
                     "rms_body_acc_vs_passive": a.rms["body_acc_m_s2"] / self.passive_rms_body_acc}
         for key in ("disk_margin", "disk_margin_freq_rad_s", "static_sag_m", "passive_sag_m",
                     "delay_margin_samples"):
@@ -149,21 +160,35 @@ class BoxCheck:
 class Box:
     """The box of cars of a vehicle file and the checks of the module docstring."""
 
-    def __init__(self, vehicle: Vehicle, scenarios: Scenarios) -> None:
+    def __init__(self, vehicle: Vehicle, scenarios: Scenarios,
+                 operating_ms: float | None = None) -> None:
+        """``operating_ms``: the sprung mass at which the controllers hold no force at rest (the
+        payload Δm of the static checks is counted from it; default ``vehicle.ms``, their design
+        point; a load schedule's table runs about its band's centre)."""
         self.vehicle, self.scenarios = vehicle, scenarios
         req = vehicle.requirements
         self.extra = int(req.extra_delay_samples)
         self.disk_margin_min = float(req.disk_margin)
         self.static_rule = req.static_stiffness
+        unc = vehicle.uncertainty
+        delay = int(vehicle.actuator.delay_samples)
+        shortest = delay if unc is None or unc.shortest_delay_samples is None else \
+            unc.shortest_delay_samples
+        self.shortest = shortest
         self.cars: list[Car] = []
+        # the passive car applies no force: its figures do not depend on the actuator
+        passive: dict[tuple[float, ...], Assessment] = {}
         for v in box(vehicle):
             veh = v.vehicle(vehicle)
             plant, zoh = design_plant(veh), sampled_car(veh)
-            delay = int(veh.actuator.delay_samples)
             sampled = tuple(dz.with_sample_delay(zoh, delay + k) for k in range(self.extra + 1))
-            self.cars.append(Car(v, veh, plant, zoh, sampled,
-                                 assess(plant, passive_controller(), veh, scenarios, True)))
-        self.nominal_ms = vehicle.ms
+            shorter = tuple(dz.with_sample_delay(zoh, d) for d in range(delay - 1, shortest - 1,
+                                                                         -1))
+            key = (v.ms, v.mu, v.ks, v.cs, v.kt)
+            if key not in passive:
+                passive[key] = assess(plant, passive_controller(), veh, scenarios, True)
+            self.cars.append(Car(v, veh, plant, zoh, sampled, shorter, passive[key]))
+        self.nominal_ms = vehicle.ms if operating_ms is None else float(operating_ms)
         self.order = list(range(len(self.cars)))   # check order: last failing car first
         self.dyu = design_plant(vehicle).Dyu
 
@@ -225,10 +250,20 @@ class Box:
                             f"delay (max|λ| {rows[i].delayed_radius[bad[0] - 1]:.6f}), "
                             f"{self.extra} required"):
                 return done()
+            rows[i].shorter_radius = [dz.spectral_radius(dz.discrete_closed_loop(dp, dc))
+                                      for dp in car.shorter]
+            bad = [k + 1 for k, r in enumerate(rows[i].shorter_radius) if not r < 1.0]
+            if bad and fail("delay_margin", i, f"unstable with the delay {bad[0]} sample(s) "
+                            f"shorter (max|λ| {rows[i].shorter_radius[bad[0] - 1]:.6f}), "
+                            f"{len(car.shorter)} required"):
+                return done()
         live = [i for i in order if stable(i)]
+        k0 = self.deflection_dc_gain(dc)
+        static = {i: self.static_force(self.cars[i], k0) for i in live}
         for i in live:
             car = self.cars[i]
-            a = assess(car.plant, ctrl, car.vehicle, self.scenarios, False, car.passive.rms)
+            a = assess(car.plant, ctrl, car.vehicle, self.scenarios, False, car.passive.rms,
+                       static[i])
             rows[i].assessment, rows[i].passive_rms_body_acc = a, car.passive.rms["body_acc_m_s2"]
             worst, ratio = a.worst
             if ratio > 1.0 and fail("random_road", i, f"{worst} at {ratio:.3f} x limit"):
@@ -240,10 +275,9 @@ class Box:
                     "disk_margin", i, f"min |1 + L| {m.vector:.3f} < {self.disk_margin_min:g} "
                     f"(at {m.freq_rad_s:.3g} rad/s)"):
                 return done()
-        k0 = self.deflection_dc_gain(dc)
         for i in order:
             car, row = self.cars[i], rows[i]
-            payload = (car.variant.ms - self.nominal_ms) * car.vehicle.g
+            payload = self.payload_force(car)
             if payload == 0:
                 continue
             net = car.variant.ks - k0
@@ -260,13 +294,14 @@ class Box:
                        f"at most {LEVEL_TOL_M * 1e3:g} mm)")):
                 return done()
         sc = self.scenarios
-        peaks = bump_peaks_many([self.cars[i].plant for i in live], ctrl,
+        peaks = [] if not live else bump_peaks_many([self.cars[i].plant for i in live], ctrl,
                                 [self.cars[i].vehicle for i in live], sc.bump_height,
-                                sc.bump_length, sc.bump_speed, sc.bump_duration, sc.bump_step)
+                                sc.bump_length, sc.bump_speed, sc.bump_duration, sc.bump_step,
+                                [static[i] for i in live])
         for i, bump in zip(live, peaks, strict=True):
             a, lim = rows[i].assessment, limits(self.cars[i].vehicle)
             ratios = {f"bump:{q}": bump[q] / lim[q] for q in LIMITED}
-            rows[i].assessment = Assessment(a.rms, bump, a.ratios | ratios)
+            rows[i].assessment = Assessment(a.rms, bump, a.ratios | ratios, a.static_force_N)
             worst = max(ratios, key=ratios.__getitem__)
             if ratios[worst] > 1.0 and fail("bump", i, f"{worst} at {ratios[worst]:.3f} x limit"):
                 return done()
@@ -274,6 +309,19 @@ class Box:
             for i in live:
                 rows[i].delay_margin_samples = self.delay_margin(self.cars[i], dc)
         return done()
+
+    def payload_force(self, car: Car) -> float:
+        """Δm g (N): the weight of that car's payload over the operating point."""
+        return (car.variant.ms - self.nominal_ms) * car.vehicle.g
+
+    def static_force(self, car: Car, k0: float) -> float:
+        """u_s = k0 d_s, d_s = −Δm g / (ks − k0): the force the controller (DC gain ``k0`` from
+        deflection to force) holds at rest on ``car``; inf when ks − k0 ≤ 0 (no rest)."""
+        payload = self.payload_force(car)
+        if payload == 0:
+            return 0.0
+        net = car.variant.ks - k0
+        return -k0 * payload / net if net > 0 else math.inf
 
     @staticmethod
     def deflection_dc_gain(dc: dz.DiscreteController) -> float:

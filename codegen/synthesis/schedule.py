@@ -70,8 +70,10 @@ def design_band(vehicle: Vehicle, band: int,
         raise SynthesisError(f"{label}: {exc}") from exc
 
 
-def full_box_check(vehicle: Vehicle, ctrl: ObserverController) -> BoxCheck:
-    """A band's table on every car of the file's whole box, every figure computed: the rows of
-    the cars where the ECU would run it go into robustness.json."""
+def full_box_check(vehicle: Vehicle, band: int, ctrl: ObserverController) -> BoxCheck:
+    """Band ``band``'s table on every car of the file's whole box, every figure computed, its
+    static force and sag counted from the band's centre (where its deflection offset puts it): the
+    rows of the cars where the ECU would run it go into robustness.json."""
     with threadpool_limits(limits=1, user_api="blas"):
-        return Box(vehicle, _scenarios(vehicle)).check(ctrl, report=True)
+        return Box(vehicle, _scenarios(vehicle), band_vehicle(vehicle, band).ms).check(
+            ctrl, report=True)
