@@ -133,7 +133,14 @@ def robustness_json(result: Result) -> dict:
                          "extra_delay_samples": v.requirements.extra_delay_samples,
                          "static_stiffness": v.requirements.static_stiffness},
         "actuator": {"bandwidth_hz": v.actuator.bandwidth_hz,
-                     "delay_samples": v.actuator.delay_samples},
+                     "delay_samples": v.actuator.delay_samples,
+                     "bandwidth_range_hz": (None if v.uncertainty is None
+                                            or v.uncertainty.actuator_bandwidth_hz is None
+                                            else list(v.uncertainty.actuator_bandwidth_hz)),
+                     "shortest_delay_samples": (v.actuator.delay_samples
+                                                if v.uncertainty is None
+                                                or v.uncertainty.shortest_delay_samples is None
+                                                else v.uncertainty.shortest_delay_samples)},
         "price_of_robustness": d.checks.get("price_of_robustness"),
         "reduction": d.checks.get("reduction"),
         "designs": {},

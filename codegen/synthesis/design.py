@@ -193,9 +193,14 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None],
     rel_tol = d["gamma_rel_tol"]
     wk = comfort_weight()
     cars = Box(vehicle, scenarios)
+    unc = vehicle.uncertainty
+    spread = unc.actuator_bandwidth_hz if unc is not None else None
     progress(f"robustness: {len(cars.cars)} cars (nominal, vertices, interior points), "
-             f"actuator {vehicle.actuator.bandwidth_hz:g} Hz, delay "
-             f"{int(vehicle.actuator.delay_samples)} + {cars.extra} samples")
+             f"actuator {vehicle.actuator.bandwidth_hz:g} Hz"
+             + (f" ({spread[0]:g} ... {spread[1]:g} Hz over the box)" if spread else "")
+             + f", delay {int(vehicle.actuator.delay_samples)} + {cars.extra} samples"
+             + (f" (down to {cars.shortest})" if cars.shortest < vehicle.actuator.delay_samples
+                else ""))
 
     def assess_on_plant(ctrl: ObserverController, with_bump: bool):
         return assess(plant, ctrl, vehicle, scenarios, with_bump)
@@ -264,6 +269,7 @@ def _design_all(vehicle: Vehicle, progress: Callable[[str], None],
         "sampled_requirements": {"max_abs_lambda_max": dz.SAMPLED_RADIUS_MAX,
                                  "disk_margin_min": cars.disk_margin_min,
                                  "extra_delay_samples": cars.extra,
+                                 "shortest_delay_samples": cars.shortest,
                                  "sample_rate_hz": 1.0 / vehicle.dt},
     }
     if not checks["c1_weighted_closed_loop_norm"] < c1.info["gamma"] * (1 + 1e-6):

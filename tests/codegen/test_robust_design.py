@@ -39,15 +39,19 @@ def _car(ms, mu, ks, cs, kt, bandwidth_hz):
     return control.ss(a, b, c, d)
 
 
-def _loop(doc, name, vehicle, ms=None, spring=1.0, delay=None):
+def _loop(doc, name, vehicle, ms=None, spring=1.0, delay=None, bandwidth_hz=None):
     """Sampled closed loop (body force → deflection) with the design.json controller."""
-    dt = doc["dt_s"]
+    return _firmware_loop(doc["controllers"][name], doc["dt_s"], vehicle, ms, spring, delay,
+                          bandwidth_hz)
+
+
+def _firmware_loop(k, dt, vehicle, ms=None, spring=1.0, delay=None, bandwidth_hz=None):
+    """:func:`_loop` for the firmware-form matrices ``k`` (A, B, C, D, E)."""
     act = vehicle.actuator
     car = _car(ms or vehicle.ms, vehicle.mu, vehicle.ks * spring, vehicle.cs, vehicle.kt,
-               act.bandwidth_hz)
+               bandwidth_hz or act.bandwidth_hz)
     car_d = control.c2d(car, dt, "zoh")
     n = int(act.delay_samples) if delay is None else delay
-    k = doc["controllers"][name]
     A, B, C, D, E = (np.array(k[x], float) for x in "ABCDE")
     # x⁺ = A x + B y + E u with u = C x + D y: the firmware's loop through the applied force
     ctrl = control.ss(A + E @ C, B + E @ D, C, D, dt)
@@ -98,6 +102,84 @@ def test_three_ms_of_extra_delay_is_stable(shipped, name):
     extra = round(0.003 / doc["dt_s"])
     loop = _loop(doc, name, v, delay=int(v.actuator.delay_samples) + extra)
     assert np.max(np.abs(loop.poles())) < 1.0
+
+
+def _actuator_ends(vehicle):
+    """Every (sprung mass, spring, bandwidth, delay) at the ends of the box's payload, spring rate,
+    actuator-bandwidth and delay ranges (the delay: the shortest, the nominal, the longest
+    required)."""
+    unc, act = vehicle.uncertainty, vehicle.actuator
+    delays = (unc.shortest_delay_samples, act.delay_samples,
+              act.delay_samples + vehicle.requirements.extra_delay_samples)
+    return [(ms, 1 + s * unc.spring_rate, bw, d) for ms in unc.sprung_mass_range
+            for s in (-1, 1) for bw in unc.actuator_bandwidth_hz for d in delays]
+
+
+def test_paper_box_spans_the_actuator(shipped):
+    _, v = shipped
+    assert v.uncertainty.actuator_bandwidth_hz == (12.0, 100.0)
+    assert v.uncertainty.shortest_delay_samples == v.actuator.delay_samples - 1
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_stable_with_the_slowest_and_the_fastest_actuator(shipped, name):
+    """The shipped tables with a 12 Hz and a 100 Hz actuator, on a quiet bus (one sample less
+    delay) and with two samples more, at both payload ends and both spring-rate ends."""
+    doc, v = shipped
+    for ms, spring, bw, delay in _actuator_ends(v):
+        loop = _loop(doc, name, v, ms=ms, spring=spring, delay=delay, bandwidth_hz=bw)
+        assert np.max(np.abs(loop.poles())) < 1.0, (name, ms, spring, bw, delay)
+
+
+def test_heavy_band_table_survives_the_actuator_ends():
+    """The heavy band's table, designed on its own box (the band the bench found unstable with a
+    near-ideal actuator before the box had the actuator axis), on the same ends."""
+    from threadpoolctl import threadpool_limits
+
+    from codegen.analysis import discretize as dz
+    from codegen.inputs.vehicle import load_vehicle
+    from codegen.synthesis.schedule import band_vehicle, design_band
+
+    v = load_vehicle()
+    heavy = len(v.schedule.bands) - 1
+    with threadpool_limits(limits=1, user_api="blas"):
+        design = design_band(v, heavy)
+    dc = dz.controller_to_firmware(design.controllers["c1"], design.plant.Dyu, v.dt)
+    k = {x: getattr(dc, x) for x in "ABCDE"}
+    lo, hi = band_vehicle(v, heavy).uncertainty.sprung_mass_range
+    for ms, spring, bw, delay in _actuator_ends(v):
+        ms = min(max(ms, lo), hi)    # the table runs only on its band's cars
+        loop = _firmware_loop(k, v.dt, v, ms=ms, spring=spring, delay=delay, bandwidth_hz=bw)
+        assert np.max(np.abs(loop.poles())) < 1.0, (ms, spring, bw, delay)
+
+
+def test_dropping_the_actuator_axis_lets_an_unstable_table_through():
+    """The heavy band's C1 at the weights the search chose before the box had the actuator axis
+    (stroke 1, tyre 0.01, force 1, back-off 0.05): stable on every car of its box with the
+    nominal 20 Hz actuator, unstable on the cars with the 100 Hz one."""
+    import dataclasses
+
+    from threadpoolctl import threadpool_limits
+
+    from codegen.analysis import discretize as dz
+    from codegen.analysis.robustness import Box, design_plant
+    from codegen.inputs.vehicle import load_vehicle
+    from codegen.synthesis.design import _hinf_synthesiser, _scenarios
+    from codegen.synthesis.schedule import band_vehicle
+    from codegen.synthesis.weights import with_body_load
+
+    v = band_vehicle(load_vehicle(), 2)
+    with threadpool_limits(limits=1, user_api="blas"):
+        synth = _hinf_synthesiser(with_body_load(design_plant(v), v.ms, v.g),
+                                  v.design["gamma_rel_tol"], None, "c1", "heavy band")
+        ctrl, _ = synth({"stroke": 1.0, "tire_load": 0.01, "force": 1.0}, 0.05)
+        check = Box(v, _scenarios(v)).check(ctrl)
+        unc = dataclasses.replace(v.uncertainty, actuator_bandwidth_hz=None,
+                                  shortest_delay_samples=None)
+        without = Box(dataclasses.replace(v, uncertainty=unc), _scenarios(v)).check(
+            ctrl, report=True)
+    assert check.requirement == "stable" and "act 100 Hz" in check.car, check.reason
+    assert all(c.spectral_radius <= dz.SAMPLED_RADIUS_MAX for c in without.cars)
 
 
 def test_independent_loop_agrees_with_the_report(paper_result, shipped):
