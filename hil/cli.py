@@ -460,9 +460,11 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
     if args.duration is not None:
         sample_count(args.duration, vehicle.dt)
     sample_count(args.bus_duration, vehicle.dt)
-    actuator = Actuator() if args.ideal_actuator else vehicle.actuator
-    all_cars = robust.cars(vehicle, plant_kind=args.plant, actuator=actuator,
+    # each car its own actuator unless told otherwise (the box may vary the bandwidth)
+    all_cars = robust.cars(vehicle, plant_kind=args.plant,
+                           actuator=Actuator() if args.ideal_actuator else None,
                            interior_points=args.interior)
+    actuator = Actuator() if args.ideal_actuator else vehicle.actuator
     bus_cars = robust.bus_variants(vehicle, args.bus_variants, all_cars)
     for car in [*all_cars, *bus_cars]:
         car.plant.build()  # a plant that cannot step fails before anything runs

@@ -60,16 +60,18 @@ def cars(vehicle: Vehicle, *, plant_kind: str = "linear", actuator: Actuator | N
          interior_points: int | None = None) -> list[Car]:
     """The nominal car, every vertex and the interior points, each as a bench plant.
 
-    ``actuator`` defaults to the vehicle file's [actuator]; ``interior_points`` to its count.
+    ``actuator`` (every car's) defaults to each car's own: the vehicle file's [actuator] with the
+    car's bandwidth when the box has ``actuator_bandwidth_hz``; ``interior_points`` to its count.
     """
-    act = vehicle.actuator if actuator is None else actuator
     corners = vertices(vehicle) if vehicle.uncertainty is not None else []
     inner = interior(vehicle, interior_points) if vehicle.uncertainty is not None else []
     out = []
     for kind, group in (("nominal", [variant(vehicle, name="nominal")]), ("vertex", corners),
                         ("interior", inner)):
         for v in group:
-            out.append(Car(len(out), kind, v, PlantSpec(v.vehicle(vehicle), plant_kind, act)))
+            car = v.vehicle(vehicle)
+            out.append(Car(len(out), kind, v, PlantSpec(
+                car, plant_kind, car.actuator if actuator is None else actuator)))
     return out
 
 
