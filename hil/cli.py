@@ -4,7 +4,8 @@
 Exit codes: 0 done, 1 a run failed (bus, firmware, a diverging loop), 2 bad options or input files
 (the message names the option, field or file line), 3 the demo's or robust's runs completed but the
 firmware missed the 1 % agreement with the float design (robust ``--strict``: or C1 is not robust),
-or a fault kind failed its criteria.
+the scheduled firmware (``--tables scheduled``) was not bit-exact with its model, or a fault kind
+failed its criteria.
 
 Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
 ``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other; a
@@ -30,6 +31,7 @@ from codegen.inputs.vehicle import DEFAULT_VEHICLE, Actuator, VehicleFileError, 
 from hil import vm
 from hil.can import interface
 from hil.can import link as can_link
+from hil.can.ecu_process import ECU_TABLES
 from hil.sim import robust, scenarios
 from hil.sim.car import CarOptions, bench_plant, tag
 from hil.sim.controllers import (
@@ -42,6 +44,7 @@ from hil.sim.controllers import (
 from hil.sim.plant import PLANT_KINDS, PlantError, PlantSpec
 from hil.sim.road import RoadError
 from hil.sim.run import (
+    SWITCH_WINDOW_S,
     RunError,
     add_plots,
     add_reference,
@@ -159,6 +162,10 @@ def parser() -> argparse.ArgumentParser:
                      help="bias of the accelerometer (m/s²)")
     run.add_argument("--substeps", type=_substeps, default=1, metavar="N",
                      help="plant steps per sample period (road sampled that finely)")
+    run.add_argument("--tables", choices=ECU_TABLES, default="one",
+                     help="the firmware's controller: the one table (default, judged against the "
+                          "float design) or the load-scheduled tables (judged against their "
+                          "bit-exact model, forces and EcuStatus.ActiveTable)")
     _plant_options(run)
 
     demo = sub.add_parser("demo", help="class-b-30 and bump with firmware, c2 and passive")
@@ -267,7 +274,7 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
             results.append(_one_run(args, vehicle, design, sc, c, None, out, sensors, plant))
             continue
         if not args.no_reference:
-            add_reference(out, sc, vehicle, design.link("float"), sensors, plant)
+            add_reference(out, sc, vehicle, design.link(_reference_name(args)), sensors, plant)
         results.append(add_plots(out, vehicle) if not args.no_plots else
                        json.loads((out / "metrics.json").read_text(encoding="utf-8")))
     return results, None
@@ -279,10 +286,17 @@ def _print_plots(results: list[dict]) -> None:
         print("\nplots:\n" + "\n".join(f"  {p}" for p in paths))
 
 
+def _reference_name(args) -> str:
+    """What a firmware run is judged against: the float design, or the bit-exact model of the
+    load-scheduled tables when the ECU runs them."""
+    return "scheduled" if getattr(args, "tables", "one") == "scheduled" else "float"
+
+
 def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None,
              out_dir: Path, sensors: SensorSet, plant: PlantSpec | None = None) -> dict:
-    """Run one controller on one scenario, the float design alongside."""
-    reference = None if controller == "float" or args.no_reference else design.link("float")
+    """Run one controller on one scenario, its reference alongside (:func:`_reference_name`)."""
+    reference = (None if controller == "float" or args.no_reference
+                 else design.link(_reference_name(args) if controller == "firmware" else "float"))
     n_steps = (args.duration or scenario.duration) / vehicle.dt
     # In the VM stderr is the console, not a terminal: the host says whether it has one.
     on_terminal = sys.stderr.isatty() or os.environ.get(vm.TERMINAL_ENV) == "1"
@@ -293,7 +307,7 @@ def _one_run(args, vehicle, design, scenario, controller: str, iface: str | None
             kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
             link = stack.enter_context(can_link.firmware_link(
                 iface, log_path=out_dir / "bus.log", realtime=args.realtime,
-                period_s=vehicle.dt, **kwargs))
+                period_s=vehicle.dt, ecu_tables=getattr(args, "tables", "one"), **kwargs))
         else:
             link = design.link(controller)
             stack.callback(link.close)
@@ -329,6 +343,11 @@ def _bench_plant(args, vehicle) -> tuple[PlantSpec, str | None]:
 
 def cmd_run(args, argv: Sequence[str]) -> int:
     vehicle, design = _load(args)
+    if args.tables == "scheduled":
+        if args.controller != "firmware":
+            raise UsageError(f"--tables scheduled: only with --controller firmware (in-process: "
+                             f"--controller scheduled), got --controller {args.controller}")
+        design.link("scheduled")  # DesignError naming design.json's schedule when it has none
     scenario = scenarios.build(args.scenario, vehicle, road_csv=args.road_csv, speed=args.speed)
     sensors = SensorSet.from_vehicle(vehicle, args.defl_bias, args.acc_bias)
     plant, plant_tag = _bench_plant(args, vehicle)
@@ -340,7 +359,28 @@ def cmd_run(args, argv: Sequence[str]) -> int:
     print(format_table(results))
     print(f"results: {out_dir}/metrics.json")
     _print_plots(results)
+    if args.tables == "scheduled" and not args.no_reference:
+        return _judge_scheduled(results[0])
     return 0
+
+
+def _judge_scheduled(result: dict) -> int:
+    """The scheduled firmware against its bit-exact model: 0 when every force and every reported
+    table agree, else CHECK_FAILED; the switches either way."""
+    ref, sched = result["reference"], result["schedule"]
+    for s in sched["switches"]:
+        print(f"switch: table {s['from']} -> {s['to']} at {s['t_s']:.3f} s, largest force change "
+              f"per period within {SWITCH_WINDOW_S:g} s of it {s['max_force_step_N']:.1f} N "
+              f"(elsewhere {sched['max_force_step_elsewhere_N'] or 0:.1f} N)")
+    print(f"firmware vs model: largest force difference {ref['max_abs_force_diff_N']:g} N on "
+          f"{ref['force_diff_steps']} periods; EcuStatus.ActiveTable {ref['active_table_checked']} "
+          f"frames checked, {ref['active_table_mismatches']} wrong")
+    if ref["bit_exact"] and ref["active_table_checked"] > 0:
+        return 0
+    print("FAIL: the scheduled firmware differs from its bit-exact model"
+          + (f" (first wrong table: {ref['first_active_table_mismatch']})"
+             if ref["first_active_table_mismatch"] else ""), file=sys.stderr)
+    return CHECK_FAILED
 
 
 def cmd_demo(args, argv: Sequence[str]) -> int:
@@ -482,6 +522,7 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
         print(f"robust: {done}/{total} {car.kind} {car.variant.name}", file=sys.stderr,
               flush=True)
 
+    scheduled = None
     entries = robust.run_all(all_cars, vehicle, design, scs, controllers=controllers,
                              duration=args.duration or robust.DEFAULT_DURATION_S,
                              seed=args.seed, progress=progress)
@@ -503,10 +544,18 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
                                    f"({exc})") from None
             bus.append(robust.bus_entry(car, result, robust.spectral_radius(car.plant,
                                                                             float_link)))
+        if design.schedule is not None:
+            path = bus_dir / "scheduled" / "metrics.json"
+            try:
+                scheduled = robust.scheduled_entry(json.loads(path.read_text(encoding="utf-8")))
+            except (OSError, json.JSONDecodeError) as exc:
+                raise RuntimeError(f"scheduled firmware on {robust.SCHEDULED_SCENARIO}: no "
+                                   f"results ({exc})") from None
     doc = robust.summary(vehicle, design, entries, bus, scenarios=names, controllers=controllers,
                          duration=args.duration or robust.DEFAULT_DURATION_S,
                          bus_choice=args.bus_variants, bus_duration=args.bus_duration,
-                         plant_kind=args.plant, actuator=actuator, seed=args.seed)
+                         plant_kind=args.plant, actuator=actuator, seed=args.seed,
+                         scheduled=scheduled)
     write_json(args.out / "summary.json", doc)
     print(robust.format_table(doc))
     if not args.no_plots:
@@ -520,6 +569,12 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
         print(f"FAIL: firmware on {b['name']}: differs from the float design by {rel} (limit "
               f"{100 * robust.REL_ERR_LIMIT:g} %)"
               + ("" if b["stable"] else "; the loop is unstable on this car"), file=sys.stderr)
+    if scheduled is not None and not scheduled["bit_exact"]:
+        failed.append(scheduled)
+        print(f"FAIL: the scheduled firmware on {scheduled['scenario']} is not bit-exact with "
+              f"its model (largest force difference {scheduled['max_abs_force_diff_N']} N, "
+              f"{scheduled['active_table_mismatches']} of {scheduled['active_table_checked']} "
+              "EcuStatus.ActiveTable wrong)", file=sys.stderr)
     c1 = doc["verdict"].get("float") or doc["verdict"].get("fixed")
     if c1 is not None and not c1["robust"]:
         print(f"NOT ROBUST: C1 unstable on {len(c1['unstable'])} of {len(entries)} cars, "
@@ -530,7 +585,9 @@ def cmd_robust(args, argv: Sequence[str]) -> int:
 
 
 def _robust_bus(args, vehicle, design, bus_cars, iface: str, bus_dir: Path) -> None:
-    """The firmware over CAN on each bus car, the float design beside it (one ECU per run)."""
+    """The firmware over CAN on each bus car, the float design beside it (one ECU per run); with
+    load-scheduled tables in the design, also the ECU running them on payload-step on the first
+    (nominal) car, their bit-exact model beside it."""
     scenario = scenarios.build(robust.BUS_SCENARIO, vehicle)
     sensors = SensorSet.from_vehicle(vehicle)
     kwargs = {"binary": args.firmware_binary} if args.firmware_binary else {}
@@ -542,6 +599,17 @@ def _robust_bus(args, vehicle, design, bus_cars, iface: str, bus_dir: Path) -> N
             run_scenario(scenario, link, vehicle, out_dir=out_dir, duration=args.bus_duration,
                          seed=args.seed, reference=design.link("float"), sensors=sensors,
                          plots=False, plant=car.plant)
+    if design.schedule is None:
+        return
+    out_dir = bus_dir / "scheduled"
+    print(f"robust: scheduled firmware over {iface} on {robust.SCHEDULED_SCENARIO}",
+          file=sys.stderr, flush=True)
+    with can_link.firmware_link(iface, log_path=out_dir / "bus.log", realtime=args.realtime,
+                                period_s=vehicle.dt, ecu_tables="scheduled", **kwargs) as link:
+        run_scenario(scenarios.build(robust.SCHEDULED_SCENARIO, vehicle), link, vehicle,
+                     out_dir=out_dir, duration=robust.SCHEDULED_DURATION_S, seed=args.seed,
+                     reference=design.link("scheduled"), sensors=sensors, plots=False,
+                     plant=bus_cars[0].plant)
 
 
 def _verdict(ok: bool) -> str:

@@ -1,9 +1,10 @@
 """Start and stop the Linux build of the firmware, ``build/firmware/suspension-ecu``.
 
 CLI (docs/architecture.md): ``suspension-ecu --iface IFACE [--mode triggered|periodic]
-[--timeout-ms N]``; it exits 0 on SIGTERM, 2 on bad arguments and 3 when the interface is missing
-or down. :class:`EcuProcess` starts it, waits until its CAN socket is registered on the interface
-(so the first sensor frame is not lost), and on stop checks that it exited with 0.
+[--timeout-ms N] [--tables one|scheduled]``; it exits 0 on SIGTERM, 2 on bad arguments and 3
+when the interface is missing or down. :class:`EcuProcess` starts it, waits until its CAN socket
+is registered on the interface (so the first sensor frame is not lost), and on stop checks that it
+exited with 0.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BINARY = REPO / "build" / "firmware" / "suspension-ecu"
 ECU_MODES = ("triggered", "periodic")
+ECU_TABLES = ("one", "scheduled")  # the one controller table, or the load-scheduled tables
 PROC_CAN = Path("/proc/net/can")
 READY_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
@@ -53,19 +55,25 @@ class EcuProcess:
     log_path : file that receives the ECU's stdout and stderr.
     mode : ``"triggered"`` (one step per sensor frame, the bench's lock-step) or ``"periodic"``.
     timeout_ms : the ECU's sensor-silence timeout; None keeps the firmware's default.
+    tables : ``"one"`` (the one controller table) or ``"scheduled"`` (the load-scheduled tables).
     binary : the executable.
     """
 
     def __init__(self, iface: str, *, log_path: Path, mode: str = "triggered",
-                 timeout_ms: int | None = None, binary: Path = DEFAULT_BINARY):
+                 timeout_ms: int | None = None, tables: str = "one",
+                 binary: Path = DEFAULT_BINARY):
         if mode not in ECU_MODES:
             raise ValueError(f"ECU mode must be one of {', '.join(ECU_MODES)}, got {mode!r}")
+        if tables not in ECU_TABLES:
+            raise ValueError(f"ECU tables must be one of {', '.join(ECU_TABLES)}, got {tables!r}")
         if timeout_ms is not None and not (isinstance(timeout_ms, int) and timeout_ms > 0):
             raise ValueError(f"ECU timeout_ms must be a positive integer, got {timeout_ms!r}")
         self.binary = Path(binary)
         self.argv = [str(self.binary), "--iface", iface, "--mode", mode]
         if timeout_ms is not None:
             self.argv += ["--timeout-ms", str(timeout_ms)]
+        if tables != "one":
+            self.argv += ["--tables", tables]
         self.iface = iface
         self.log_path = Path(log_path)
         self.proc: subprocess.Popen | None = None

@@ -3,7 +3,7 @@
 Frames come from ``firmware/protocol/suspension.dbc`` through :mod:`codegen.inputs.protocol`
 (docs/architecture.md, "CAN protocol"): ``SensorFrame`` (bench -> ECU), ``ForceCmd`` (ECU ->
 bench, one per sensor frame, carrying ``SensorCounterEcho``) and ``EcuStatus`` (ECU, mode and
-fault flags named by the DBC, every 10 periods). Every frame is
+fault flags named by the DBC, the active load-scheduled table, every 10 periods). Every frame is
 E2E-protected (:mod:`hil.can.e2e`); the bench stamps what it sends and checks what it receives.
 
 Two ways to run a step:
@@ -73,6 +73,7 @@ class EcuStatusReport:
     rejected_frames: int
     missed_frames: int
     overruns: int
+    active_table: int
     counter: int
     status: E2EStatus
 
@@ -125,6 +126,9 @@ class FirmwareLink:
         self.counts = {"sent": 0, "received": 0, "lost": 0, "e2e_errors": 0,
                        "status_received": 0, "stale": 0}
         self.last_status: EcuStatusReport | None = None
+        # (the ECU's step the status followed, its ActiveTable) for every EcuStatus decoded: the
+        # status of step k comes after ForceCmd k, so k is the number of ForceCmds seen, minus 1
+        self.active_tables: list[tuple[int, int]] = []
         self.last_status_at: float | None = None  # its kernel receive time (s, epoch)
         self.force_N = 0.0
         self._pending: tuple[int, float | None, float, float] = (0, None, 0.0, 0.0)
@@ -180,8 +184,10 @@ class FirmwareLink:
             rejected_frames=int(values["RejectedFrames"]),
             missed_frames=int(values["MissedFrames"]),
             overruns=int(values["Overruns"]),
+            active_table=int(values["ActiveTable"]),
             counter=int(values["StatusCounter"]),
             status=status)
+        self.active_tables.append((self.counts["received"] - 1, self.last_status.active_table))
 
     def _take_force(self, msg: can.Message) -> ForceReply | None:
         self.counts["received"] += 1
@@ -384,8 +390,11 @@ def open_bus(iface: str, db: cantools.database.Database) -> can.BusABC:
 def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
                   period_s: float = 0.001, timeout_s: float = 1.0,
                   binary: Path = DEFAULT_BINARY, ecu_mode: str = "triggered",
-                  ecu_timeout_ms: int | None = None) -> Iterator[FirmwareLink]:
+                  ecu_timeout_ms: int | None = None,
+                  ecu_tables: str = "one") -> Iterator[FirmwareLink]:
     """Start the ECU on ``iface``, yield a :class:`FirmwareLink` to it, stop it on exit.
+
+    ``ecu_tables`` is the ECU's ``--tables``: ``one`` controller table or the ``scheduled`` ones.
 
     ``ecu_timeout_ms`` is the ECU's bus-silence watchdog; None means the firmware's default in
     real time and LOCKSTEP_ECU_TIMEOUT_MS in lock-step, where the bench may pause between frames
@@ -409,7 +418,7 @@ def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
     if ecu_timeout_ms is None and not realtime:
         ecu_timeout_ms = LOCKSTEP_ECU_TIMEOUT_MS
     ecu = EcuProcess(iface, log_path=log_path.with_name("ecu.log"), mode=ecu_mode,
-                     timeout_ms=ecu_timeout_ms, binary=binary)
+                     timeout_ms=ecu_timeout_ms, tables=ecu_tables, binary=binary)
     try:
         with ecu:
             yield link

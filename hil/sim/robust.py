@@ -16,7 +16,9 @@ and controller:
   recorded as diverged with the reason, not raised.
 
 The firmware over CAN runs on a subset (:func:`bus_variants`) in one VM; ``hil.cli`` merges those
-runs into the summary (:func:`summary`).
+runs into the summary (:func:`summary`). When the design has load-scheduled tables, the same VM
+also runs the firmware with them (``--tables scheduled``) on ``payload-step`` on the nominal car,
+judged period by period against their bit-exact model (:func:`scheduled_entry`).
 """
 
 from __future__ import annotations
@@ -42,6 +44,11 @@ DEFAULT_DURATION_S = 10.0       # class-b-30 in-process (bump keeps its 3 s)
 BUS_DURATION_S = 2.0            # each firmware run: the VM's Python steps about 50 periods/s
 BUS_SCENARIO = "class-b-30"
 BUS_CHOICES = ("corners", "vertices", "nominal", "none")
+SCHEDULED_SCENARIO = "payload-step"
+# Payload on at 2 s, the estimate (time constant 2 s) past the band's edge about 1.4 s later, then
+# dwell, warm-up and crossfade (1 s): the switch near 4.4 s; 6 s is the shortest run the
+# scenario's ride-height windows allow.
+SCHEDULED_DURATION_S = 6.0
 REL_ERR_LIMIT = 0.01            # firmware vs float design, RMS body acceleration
 LIMITS = ("susp_defl", "tire_load", "force")
 
@@ -238,11 +245,34 @@ def bus_entry(car: Car, result: dict, rho: float) -> dict:
             "frames": result.get("frames"), "constraints": result.get("constraints")}
 
 
+def scheduled_entry(result: dict) -> dict:
+    """The scheduled firmware's run over CAN (its metrics.json, judged by
+    ``hil.sim.run.judge_schedule``) as a summary entry: bit-exact with the model (every force
+    equal and every EcuStatus.ActiveTable the model's; no reference or no status frame is not
+    bit-exact), the switches and the largest force change per period near them and elsewhere."""
+    ref = result.get("reference") or {}
+    sched = result.get("schedule") or {}
+    switches = sched.get("switches", [])
+    checked = ref.get("active_table_checked", 0)
+    return {"scenario": result["scenario"], "duration_s": result["duration_s"],
+            "bit_exact": bool(ref.get("bit_exact")) and checked > 0,
+            "max_abs_force_diff_N": ref.get("max_abs_force_diff_N"),
+            "force_diff_steps": ref.get("force_diff_steps"),
+            "active_table_checked": checked,
+            "active_table_mismatches": ref.get("active_table_mismatches"),
+            "switches": switches,
+            "switch_t_s": switches[0]["t_s"] if switches else None,
+            "max_force_step_N": max((s["max_force_step_N"] for s in switches), default=None),
+            "max_force_step_elsewhere_N": sched.get("max_force_step_elsewhere_N"),
+            "frames": result.get("frames")}
+
+
 def summary(vehicle: Vehicle, design: Design, entries: list[dict], bus: list[dict], *,
             scenarios: list[str], controllers: tuple[str, ...], duration: float | None,
             bus_choice: str, bus_duration: float, plant_kind: str, actuator: Actuator,
-            seed: int) -> dict:
-    """summary.json: settings, every car, the bus runs and the verdicts per controller."""
+            seed: int, scheduled: dict | None = None) -> dict:
+    """summary.json: settings, every car, the bus runs (``scheduled``: the load-scheduled
+    firmware's, :func:`scheduled_entry`) and the verdicts per controller."""
     verdict = {}
     for name in controllers:
         unstable = [e["name"] for e in entries if not e["controllers"][name]["stable"]]
@@ -271,7 +301,8 @@ def summary(vehicle: Vehicle, design: Design, entries: list[dict], bus: list[dic
         "bus": {"choice": bus_choice, "scenario": BUS_SCENARIO, "duration_s": bus_duration,
                 "runs": bus,
                 "max_rel_err": max(rel) if rel else None,
-                "within_1pct_everywhere": all(b["within_1pct"] for b in bus) if bus else None},
+                "within_1pct_everywhere": all(b["within_1pct"] for b in bus) if bus else None,
+                "scheduled": scheduled},
         "verdict": verdict,
     }
 
@@ -314,4 +345,20 @@ def format_table(doc: dict) -> str:
             rel = "-" if b["rel_err"] is None else f"{100 * b['rel_err']:.4f} %"
             lines.append(f"  {b['name']:<40} rms acc {b['rms_body_acc']:.4f} vs float {rel}"
                          f"{'' if b['stable'] else ' (unstable loop)'}")
+    if bus.get("scheduled"):
+        lines.append(format_scheduled(bus["scheduled"]))
     return "\n".join(lines)
+
+
+def format_scheduled(s: dict) -> str:
+    """One line on the scheduled firmware's bus run (:func:`scheduled_entry`)."""
+    switches = ", ".join(f"{w['from']} -> {w['to']} at {w['t_s']:.3f} s (max force step "
+                         f"{w['max_force_step_N']:.1f} N)" for w in s["switches"]) or "none"
+    diff = s["max_abs_force_diff_N"]
+    elsewhere = s["max_force_step_elsewhere_N"]
+    return (f"scheduled firmware over CAN, {s['scenario']} {s['duration_s']:g} s: bit-exact "
+            f"{'yes' if s['bit_exact'] else 'NO'} (largest force difference "
+            f"{'-' if diff is None else f'{diff:g}'} N, {s['active_table_checked']} "
+            f"EcuStatus.ActiveTable checked, {s['active_table_mismatches'] or 0} wrong); "
+            f"switches {switches}; elsewhere max force step "
+            f"{'-' if elsewhere is None else f'{elsewhere:.1f}'} N")

@@ -399,8 +399,11 @@ def run_scenario(scenario: Scenario, link: ControllerLink, vehicle: Vehicle, *,
     if active is not None:
         arrays["active_table"] = np.asarray(active[-t.size:], np.int64)
         result["schedule"] = schedule_switches(t, main.force, arrays["active_table"])
+    reported = getattr(link, "active_tables", None)  # the firmware's EcuStatus.ActiveTable
+    if reported:
+        arrays["ecu_status_step"], arrays["ecu_active_table"] = np.array(reported, np.int64).T
     if ref_trace is not None:
-        _attach_reference(result, arrays, ref_trace)
+        _attach_reference(result, arrays, ref_trace, reference)
     write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return add_plots(out_dir, vehicle) if plots else result
@@ -428,14 +431,49 @@ def schedule_switches(t: np.ndarray, force: np.ndarray, active: np.ndarray) -> d
             "max_force_step_elsewhere_N": float(step[~near].max()) if (~near).any() else None}
 
 
-def _attach_reference(result: dict, arrays: dict, ref_trace: Trace) -> None:
-    """The float design's run into the metrics (``reference``) and the arrays (``ref_*``)."""
+def _attach_reference(result: dict, arrays: dict, ref_trace: Trace,
+                      reference: ControllerLink | None) -> None:
+    """The reference's run into the metrics (``reference``) and the arrays (``ref_*``).
+
+    The reference is the float design, or (``reference.active``) the bit-exact model of the
+    load-scheduled tables: then the run under test is judged on its forces, period by period, and
+    on the tables it reports (:func:`judge_schedule`).
+    """
     ref_rms = metrics.rms(ref_trace.body_acc)
     rel = metrics.relative_error(result["rms"]["body_acc"], ref_rms)
-    result["reference"] = {"controller": "float", "rms_body_acc": ref_rms,
+    result["reference"] = {"controller": "float" if reference is None else reference.name,
+                           "rms_body_acc": ref_rms,
                            "rel_err": rel if math.isfinite(rel) else None,
                            "rms": metrics.summary(ref_trace.signals())[0]}
     arrays.update({f"ref_{k}": v for k, v in vars(ref_trace).items()})
+    model_active = getattr(reference, "active", None)
+    if model_active is not None:
+        arrays["ref_active_table"] = np.asarray(model_active[-arrays["t"].size:], np.int64)
+        result["reference"].update(judge_schedule(arrays))
+        if "schedule" not in result:  # the firmware reports its table only every 10 periods
+            result["schedule"] = {**schedule_switches(arrays["t"], arrays["force"],
+                                                      arrays["ref_active_table"]),
+                                  "active_from": result["reference"]["controller"]}
+
+
+def judge_schedule(arrays: dict) -> dict:
+    """A run against the bit-exact model of the load schedule on the same road and noise: the
+    largest force difference (0 when bit-exact) and every reported table (EcuStatus.ActiveTable,
+    ``ecu_status_step``/``ecu_active_table``) against the model's table after that step."""
+    diff = np.abs(arrays["force"] - arrays["ref_force"])
+    model = arrays["ref_active_table"]
+    steps = arrays.get("ecu_status_step", np.zeros(0, np.int64))
+    tables = arrays.get("ecu_active_table", np.zeros(0, np.int64))
+    inside = (steps >= 0) & (steps < model.size)
+    wrong = np.flatnonzero(tables[inside] != model[steps[inside]])
+    first = None if wrong.size == 0 else {"step": int(steps[inside][wrong[0]]),
+                                          "reported": int(tables[inside][wrong[0]]),
+                                          "model": int(model[steps[inside][wrong[0]]])}
+    return {"max_abs_force_diff_N": float(diff.max()) if diff.size else 0.0,
+            "force_diff_steps": int(np.count_nonzero(diff)),
+            "active_table_checked": int(np.count_nonzero(inside)),
+            "active_table_mismatches": int(wrong.size), "first_active_table_mismatch": first,
+            "bit_exact": bool(not diff.any() and wrong.size == 0)}
 
 
 def add_reference(out_dir: str | Path, scenario: Scenario, vehicle: Vehicle,
@@ -459,7 +497,7 @@ def add_reference(out_dir: str | Path, scenario: Scenario, vehicle: Vehicle,
                                  substeps=result["substeps"], plant=plant)
     with np.load(out_dir / "trace.npz") as npz:
         arrays = dict(npz)
-    _attach_reference(result, arrays, ref_trace)
+    _attach_reference(result, arrays, ref_trace, reference)
     write_bytes_atomic(out_dir / "trace.npz", _npz_bytes(arrays))
     _write_metrics(out_dir, result)
     return result

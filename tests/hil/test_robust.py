@@ -175,3 +175,55 @@ def test_robust_bad_options_exit_2(tiny, tmp_path, capsys, extra, named):
                      "--bus-variants", "none", "--out", str(tmp_path / "r"), *extra])
     assert code == 2 and named in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("wrong", [None, "table"])
+def test_robust_runs_the_scheduled_firmware(tiny, tmp_path, capsys, monkeypatch, wrong):
+    """With a schedule in design.json, robust's bus part also runs the firmware with
+    ``--tables scheduled`` on payload-step (an ECU stand-in here, test_schedule_link.EcuOnBus)
+    and records the verdict, the switch and the force steps; a wrong table is exit 3."""
+    from test_schedule_link import EcuOnBus, NoLog, scheduled_design
+
+    from codegen.inputs.protocol import load_database
+    from hil.can.link import FirmwareLink
+
+    car, _ = tiny
+    design_path = tmp_path / "design.json"
+    design_path.write_text(json.dumps(scheduled_design(car)))
+    design = load_design(car, design_path)
+    tables_asked = []
+
+    @contextlib.contextmanager
+    def fake_firmware_link(iface, *, ecu_tables="one", **kwargs):
+        tables_asked.append(ecu_tables)
+        if ecu_tables == "scheduled":
+            db = load_database()
+            yield FirmwareLink(EcuOnBus(design.link("scheduled"), db, wrong=wrong), iface,
+                               NoLog(), db=db)
+            return
+        link = design.link("fixed")
+        link.name = "firmware"
+        yield link
+
+    monkeypatch.setattr(cli, "_resolve_bus", lambda args, needs_bus, argv: ("fake0", None))
+    monkeypatch.setattr(cli.can_link, "firmware_link", fake_firmware_link)
+    out = tmp_path / "robust"
+    code = cli.main(["robust", "--vehicle", str(car.path), "--design", str(design_path),
+                     "--controllers", "passive", "--scenarios", "bump", "--bus-duration", "0.2",
+                     "--bus-variants", "nominal", "--no-plots", "--out", str(out)])
+    printed = capsys.readouterr()
+    assert tables_asked == ["one", "scheduled"]
+    sched = json.loads((out / "summary.json").read_text())["bus"]["scheduled"]
+    assert sched["scenario"] == "payload-step" and sched["duration_s"] == pytest.approx(6.0)
+    assert (out / "bus" / "scheduled" / "trace.npz").is_file()
+    [switch] = sched["switches"]
+    assert sched["switch_t_s"] == switch["t_s"] > scenarios.LOAD_AT_S
+    assert sched["max_force_step_N"] == switch["max_force_step_N"] > 0
+    assert sched["active_table_checked"] == 599
+    assert "scheduled firmware over CAN, payload-step 6 s: bit-exact" in printed.out
+    if wrong is None:
+        assert code == 0 and sched["bit_exact"] and sched["max_abs_force_diff_N"] == 0.0
+    else:
+        assert code == cli.CHECK_FAILED and not sched["bit_exact"]
+        assert sched["active_table_mismatches"] == 599
+        assert "FAIL: the scheduled firmware on payload-step is not bit-exact" in printed.err
