@@ -1,7 +1,10 @@
 /* libFuzzer harness for the ECU's inputs (firmware/core/ecu.h on the mock HAL of tests/firmware),
  * built with ASan and UBSan (tests/fuzz/fuzz.mk). The input is a program:
  *
- *   byte 0      setup: bit 0 run mode (0 triggered, 1 periodic), bits 1..7 unused
+ *   byte 0      setup: bit 0 run mode (0 triggered, 1 periodic); bit 1 the load-scheduled tables
+ *               (ecu_use_schedule with firmware/generated's ctrl_schedule); bit 2 (with bit 1)
+ *               its timing shortened so a switch fits in an input's steps: filter_shift 2,
+ *               dwell 4 * bits 3..4, warm-up 8 * bit 5, crossfade 8 * bits 6..7 + 1 periods
  *   then ops    op byte, low 3 bits the kind, the rest its argument a (0..31):
  *     0 FRAME     id (2 bytes, little-endian, masked to 11 bits), DLC (1 byte, 0..15 as a
  *                 CAN controller may report it), 8 data bytes: exactly as read from the bus
@@ -17,7 +20,8 @@
  *
  * Properties checked after every op (abort() on a violation, which libFuzzer reports as a crash):
  *   - every ForceCmd sent has |Force| <= Fmax, a correct CRC and the next alive counter;
- *     every EcuStatus has a correct CRC and a mode 0..3; nothing else is sent;
+ *     every EcuStatus has a correct CRC, a mode 0..3 and the ECU's active table (0 with one
+ *     table); nothing else is sent;
  *   - the supervisor only makes the transitions of firmware/core/supervisor.h (checked around
  *     every call the ECU makes, by linker wrapping: -Wl,--wrap=sup_on_*);
  *   - RECOVERY -> ACTIVE only after SUP_RECOVERY_MIN_PERIODS consecutive good periods;
@@ -29,6 +33,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "controller_schedule.h"
 #include "controller_tables.h"
 #include "e2e.h"
 #include "ecu.h"
@@ -39,6 +44,8 @@
 #define TIMEOUT_US 200000u
 
 static ecu_t ecu;
+/* The generated schedule, its timing shortened by the setup byte (bit 2). */
+static sched_tables_t schedule;
 /* Control steps one input may run (environment FUZZ_MAX_STEPS, default 160): bounds the cost of
  * an execution, so a campaign can weigh many short inputs against fewer deep sequences. */
 static uint32_t max_steps = 160u;
@@ -163,6 +170,8 @@ static void check_sent(void)
             REQUIRE(f->id == SUSPENSION_ECU_STATUS_FRAME_ID);
             REQUIRE(suspension_ecu_status_unpack(&msg, f->data, f->len) == 0);
             REQUIRE(msg.ecu_mode <= (uint8_t)SUP_RECOVERY);
+            REQUIRE(msg.active_table == ((ecu.schedule != NULL) ? ecu.sched.active : 0u));
+            REQUIRE(msg.active_table < SCHED_TABLE_COUNT);
         }
     }
 }
@@ -202,12 +211,26 @@ static void check_ramp(uint32_t steps_before, int32_t force_before)
 
 /* ---- the program --------------------------------------------------------------------------- */
 
-static void start(ecu_run_mode_t mode)
+/* The setup byte (file comment): run mode, one table or the schedule, and its timing. */
+static void start(uint8_t setup)
 {
     mock_hal_reset();
-    const ecu_config_t config = {mode, PERIOD_US, TIMEOUT_US};
+    const ecu_config_t config = {(setup & 1u) ? ECU_PERIODIC : ECU_TRIGGERED, PERIOD_US,
+                                 TIMEOUT_US};
     if (!ecu_init(&ecu, &ctrl_tables, &config)) {
         violated("ecu_init refused the generated tables");
+    }
+    if (setup & 2u) {
+        schedule = ctrl_schedule;
+        if (setup & 4u) {
+            schedule.filter_shift = 2u;
+            schedule.dwell_steps = (uint16_t)(4u * ((setup >> 3) & 3u));
+            schedule.warmup_steps = (uint16_t)(8u * ((setup >> 5) & 1u));
+            schedule.crossfade_steps = (uint16_t)(8u * ((setup >> 6) & 3u) + 1u);
+        }
+        if (!ecu_use_schedule(&ecu, &schedule)) {
+            violated("ecu_use_schedule refused the generated schedule");
+        }
     }
     next_force_counter = 0;
     sends_refused = false;
@@ -276,7 +299,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (size < 1u) {
         return 0;
     }
-    start((data[0] & 1u) ? ECU_PERIODIC : ECU_TRIGGERED);
+    start(data[0]);
     memset(sensor_data, 0, sizeof sensor_data);
     uint8_t sensor_counter = 0;
     size_t i = 1;

@@ -3,7 +3,8 @@
 SensorFrames are encoded exactly as the bench sends them (the DBC through cantools, then
 :mod:`hil.can.e2e`), from a 2 Hz body motion; each seed is a program of tests/fuzz/fuzz_ecu.c
 (op FRAME = 0: id, DLC, 8 bytes; SENSOR = 1: 8 bytes; TICK = 2; SILENCE = 3;
-BURST = 7); every seed fits the campaign's 256-byte inputs. Run from the repository root:
+BURST = 7; setup byte bit 1 the load-scheduled tables, bit 2 their shortened timing); every
+seed fits the campaign's 256-byte inputs. Run from the repository root:
 ``python tests/fuzz/seeds.py``; the seeds are committed, so this is needed only to change them.
 """
 
@@ -19,6 +20,9 @@ from hil.can.e2e import E2ESender
 CORPUS = Path(__file__).resolve().parent / "corpus"
 FRAME, SENSOR, TICK, SILENCE, BURST = 0, 1, 2, 3, 7
 TRIGGERED, PERIODIC = 0, 1
+SCHEDULED = 2
+# shortened schedule timing (fuzz_ecu.c): dwell 4, warm-up 8, crossfade 9 periods
+FAST_SCHEDULE = 4 | 1 << 3 | 1 << 5 | 1 << 6
 
 
 def sensor_frames(n: int, db, first_counter: int = 0) -> list[bytes]:
@@ -32,6 +36,12 @@ def sensor_frames(n: int, db, first_counter: int = 0) -> list[bytes]:
                               "BodyAcc": 3.0 * math.cos(2 * math.pi * 2 * t)})
         frames.append(tx.protect(payload))
     return frames
+
+
+def sensor_data(db, susp_defl_m: float, body_acc_m_s2: float) -> bytes:
+    """SensorFrame data for SENSOR (the harness sets the counter and CRC)."""
+    return db.get_message_by_name("SensorFrame").encode(
+        {"SensorCRC": 0, "SensorCounter": 0, "SuspDefl": susp_defl_m, "BodyAcc": body_acc_m_s2})
 
 
 def frame_op(can_id: int, data: bytes, dlc: int | None = None) -> bytes:
@@ -53,6 +63,10 @@ def seeds() -> dict[str, bytes]:
     later = sensor_frames(8, db, first_counter=(good[-1][1] + 1) % 15)
     # a real frame as SENSOR data, then 2 * 31 + 2 = 64 more with counters continuing
     long_run = bytes([SENSOR]) + good[5] + bytes([BURST | (31 << 3)])
+    # compressed by 0.1 m (an estimate of about 160 kg more: up to the heaviest table), then
+    # extended by as much (down to the lightest), 64 periods each
+    heavy_then_light = b"".join(bytes([SENSOR]) + sensor_data(db, d, 1.0)
+                                + bytes([BURST | (31 << 3)]) for d in (-0.1, 0.1))
     return {
         "single-sensor-frame": program(TRIGGERED, good[:1]),
         "triggered-20-frames": program(TRIGGERED, good),
@@ -68,6 +82,11 @@ def seeds() -> dict[str, bytes]:
         + bytes([BURST | (31 << 3)]),
         "triggered-silence-and-recovery": bytes([TRIGGERED]) + long_run
         + bytes([SILENCE | (3 << 3)]) + bytes([BURST | (31 << 3)]),
+        "scheduled-switch-up-and-down": bytes([TRIGGERED | SCHEDULED | FAST_SCHEDULE])
+        + heavy_then_light,
+        "scheduled-periodic-switch-and-silence": bytes([PERIODIC | SCHEDULED | FAST_SCHEDULE])
+        + heavy_then_light[:10] + bytes([TICK | (4 << 3)]) * 3 + heavy_then_light[10:],
+        "scheduled-generated-timing": program(TRIGGERED | SCHEDULED, good),
     }
 
 
