@@ -29,7 +29,7 @@ from pathlib import Path
 
 from codegen.files import write_json
 
-FUNCTIONS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick")
+FUNCTIONS = ("ctrl_step", "sched_step", "ecu_on_frame", "ecu_on_tick")
 STACK_ROOTS = ("ctrl_step", "ecu_on_frame", "ecu_on_tick", "ecu_on_idle")
 _NAME = re.compile(r"^\((\d+)\)(?: (.*))?$")
 _NODE = re.compile(r'node: \{ title: "([^"]+)" label: "([^"]*)"')

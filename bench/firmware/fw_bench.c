@@ -1,8 +1,10 @@
-/* Workload for `make bench-firmware`: ctrl_step, ecu_on_frame (triggered) and ecu_on_tick
+/* Workload for `make bench-firmware`: ctrl_step, sched_step (the load-scheduled tables, steady:
+ * the inputs keep the estimate inside the initial band), ecu_on_frame (triggered) and ecu_on_tick
  * (periodic) with the generated tables on the mock HAL, run under callgrind, which counts the
  * instructions inside each call. Writes the table dimensions and call counts to argv[1] (JSON). */
 #include <stdio.h>
 
+#include "controller_schedule.h"
 #include "controller_tables.h"
 #include "ecu.h"
 #include "frames.h"
@@ -31,6 +33,19 @@ int main(int argc, char **argv)
         inputs(k, &defl, &acc);
         const int32_t y[2] = {defl, acc};
         checksum += ctrl_step(&state, &ctrl_tables, y);
+    }
+
+    static sched_state_t sched;
+    sched_start(&sched, &ctrl_schedule);
+    for (unsigned k = 0; k < STEPS; ++k) {
+        int16_t defl, acc;
+        inputs(k, &defl, &acc);
+        const int32_t y[2] = {defl, acc};
+        checksum += sched_step(&sched, &ctrl_schedule, y);
+    }
+    if (sched.phase != SCHED_STEADY || sched.active != ctrl_schedule.initial) {
+        fputs("fw-bench: the schedule switched: sched_step is not measured steady\n", stderr);
+        return 1;
     }
 
     static ecu_t ecu;

@@ -98,10 +98,13 @@ def test_report_needs_every_function(tmp_path):
     assert bench_report.main(args) == 1  # ecu_on_tick missing
     assert not (tmp_path / "fw.json").exists()
     (tmp_path / "cg.out").write_text(PROFILE + "cfn=(4) ecu_on_tick\ncalls=4 0\n0 4000\n")
+    assert bench_report.main(args) == 1  # sched_step missing
+    (tmp_path / "cg.out").write_text(PROFILE + "cfn=(4) ecu_on_tick\ncalls=4 0\n0 4000\n"
+                                     "cfn=(5) sched_step\ncalls=2 0\n0 2200\n")
     assert bench_report.main(args) == 0
     report = json.loads((tmp_path / "fw.json").read_text())
     assert report["host_instructions_per_call"] == {
-        "ctrl_step": 400.0, "ecu_on_frame": 1500.0, "ecu_on_tick": 1000.0}
+        "ctrl_step": 400.0, "sched_step": 1100.0, "ecu_on_frame": 1500.0, "ecu_on_tick": 1000.0}
     assert report["golden_max_float_error_N"] == 0.5
     assert report["host_stack_bytes"]["ecu_on_frame"] == 352
 
