@@ -4,8 +4,8 @@
 Exit codes: 0 done, 1 a run failed (bus, firmware, a diverging loop), 2 bad options or input files
 (the message names the option, field or file line), 3 the demo's or robust's runs completed but the
 firmware missed the 1 % agreement with the float design (robust ``--strict``: or C1 is not robust),
-the scheduled firmware (``--tables scheduled``) was not bit-exact with its model, or a fault kind
-failed its criteria.
+the scheduled firmware (``run --tables scheduled``, or robust's run of it) was not bit-exact with
+its model, or a fault kind failed its criteria.
 
 Results: the firmware run of a scenario in ``build/hil/<scenario>/``, every other controller in
 ``build/hil/<scenario>/<controller>/`` (or ``--out DIR``), so runs never overwrite each other; a
@@ -460,7 +460,8 @@ def format_table(results: list[dict]) -> str:
                       if base and r["controller"] != "passive" else f"{'-':>8}")
         ref = r.get("reference")
         vs_float = (f"{100 * ref['rel_err']:8.4f}%" if ref and ref["rel_err"] is not None
-                    and r["controller"] in C1_IMPLEMENTATIONS else f"{'-':>9}")
+                    and ref["controller"] == "float" and r["controller"] in C1_IMPLEMENTATIONS
+                    else f"{'-':>9}")
         lines.append(
             f"{r['scenario']:<12} {r['controller']:<10} {rms['body_acc']:8.3f} "
             f"{1e3 * rms['susp_defl']:9.2f} {rms['tire_load']:9.1f} {rms['force']:7.1f} "

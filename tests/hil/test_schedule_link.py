@@ -237,6 +237,7 @@ def test_run_cli_judges_the_scheduled_firmware(vehicle, sched_design_path, tmp_p
     ref = metrics["reference"]
     assert ref["controller"] == "scheduled" and ref["active_table_checked"] == 599
     assert "switch: table 0 -> 1 at" in out
+    assert "0.0000%" not in out  # the table's 'vs float' is not the comparison with the model
     if wrong is None:
         assert code == 0 and ref["bit_exact"]
         assert "largest force difference 0 N" in out
