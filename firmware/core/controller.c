@@ -141,12 +141,22 @@ int32_t ctrl_step(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
     return step(s, t, y, t->nx, t->ny, t->out_shift, t->state_shift);
 }
 
+/* The halves run the schedule's tables, which all have the generated tables' inputs: with that
+ * count as a constant the input terms are a straight run too. */
 int32_t ctrl_output(const ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[])
 {
+    if (t->ny == CTRL_NY) {
+        return output(s, t, y, t->nx, CTRL_NY, t->out_shift);
+    }
     return output(s, t, y, t->nx, t->ny, t->out_shift);
 }
 
 void ctrl_update(ctrl_state_t *s, const ctrl_tables_t *t, const int32_t y[], int32_t u_applied)
 {
-    update(s, t, y, fixed_clamp(u_applied, t->force_limit_raw), t->nx, t->ny, t->state_shift);
+    const int32_t u = fixed_clamp(u_applied, t->force_limit_raw);
+    if (t->ny == CTRL_NY) {
+        update(s, t, y, u, t->nx, CTRL_NY, t->state_shift);
+    } else {
+        update(s, t, y, u, t->nx, t->ny, t->state_shift);
+    }
 }
