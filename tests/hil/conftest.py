@@ -93,6 +93,19 @@ def can_iface() -> str:
 
 
 @pytest.fixture(scope="session")
+def real_design(vehicle):
+    """The design the firmware's tables came from: $HIL_DESIGN or build/codegen/design.json."""
+    import os
+
+    from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
+
+    try:
+        return load_design(vehicle, os.environ.get("HIL_DESIGN", DEFAULT_DESIGN))
+    except DesignError as exc:
+        pytest.fail(f"{exc}")
+
+
+@pytest.fixture(scope="session")
 def ecu_binary():
     """The firmware executable: $HIL_ECU_BINARY or build/firmware/suspension-ecu."""
     import os

@@ -8,7 +8,6 @@ firmware's tables were generated from.
 
 from __future__ import annotations
 
-import os
 import subprocess
 from pathlib import Path
 
@@ -20,22 +19,12 @@ from codegen.inputs.protocol import DEFAULT_DBC, load_database
 from hil.can.e2e import frame_crc
 from hil.can.link import firmware_link
 from hil.sim import scenarios
-from hil.sim.controllers import DEFAULT_DESIGN, DesignError, load_design
 from hil.sim.run import run_scenario
 
 DURATION_S = 5.0
 REL_ERR_LIMIT = 0.01
 # Kept after the run (not a temporary directory) so that the metrics the tests checked can be read.
 RESULTS = Path(__file__).resolve().parents[2] / "build" / "hil" / "tests"
-
-
-@pytest.fixture(scope="module")
-def real_design(vehicle):
-    """The design the firmware's tables came from: $HIL_DESIGN or build/codegen/design.json."""
-    try:
-        return load_design(vehicle, os.environ.get("HIL_DESIGN", DEFAULT_DESIGN))
-    except DesignError as exc:
-        pytest.fail(f"{exc}")
 
 
 @pytest.mark.bus

@@ -1,0 +1,88 @@
+"""The load-scheduled firmware (``suspension-ecu --tables scheduled``) over SocketCAN against its
+bit-exact model (``codegen.implement.scheduling`` through ``hil.sim.controllers.ScheduledLink``).
+
+The ECU is fed a sensor sequence made for the check, not a bench run: a payload's worth of
+compression that switches the tables up after about 1.4 s (a bench payload-step needs 4.4 s
+before its switch; ``python -m hil run --scenario payload-step --controller firmware --tables
+scheduled`` and ``python -m hil robust`` run that). Leading zero frames, which leave the model's
+state at zero, delay the sequence so that the switch lands on the 10th period of a status cycle:
+the EcuStatus after it must already name the new table, so a status carrying the table from
+before its step (or one step stale in any way) fails. How the bench files each status under its
+step is pinned by tests/hil/test_schedule_link.py, with no bus.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from codegen.inputs.protocol import load_protocol
+from hil.can.link import firmware_link
+from hil.sim.run import judge_schedule
+
+STATUS_PERIOD = 10       # EcuStatus after every 10th ForceCmd (checked against the DBC below)
+KICK_STEPS = 700         # a large deflection first, so the estimate crosses the edge soon
+# SuspDefl counts (1e-5 m), the ripple of 400 added: within the DBC's ±0.1 m (the ECU refuses a
+# frame beyond it); about 155 and 115 kg on the spring
+KICK, HOLD = 9500, 7000
+TAIL_STEPS = 3 * STATUS_PERIOD
+
+
+def compression(steps: int) -> list[tuple[int, int]]:
+    """``steps`` periods of a payload's compression: the kick, then a hold with a 1.5 Hz ripple;
+    the body acceleration a 2 Hz sine (raw counts)."""
+    out = []
+    for k in range(steps):
+        t = k * 1e-3
+        defl = -(KICK if k < KICK_STEPS else HOLD) + round(400 * math.sin(3 * math.pi * t))
+        out.append((defl, round(1000 * math.sin(4 * math.pi * t))))
+    return out
+
+
+def switches(model, inputs) -> list[int]:
+    """Steps after which the model's active table changed."""
+    _, active = model.controller.run(inputs)
+    return [k for k in range(1, len(active)) if active[k] != active[k - 1]]
+
+
+def aligned_inputs(model) -> tuple[list[tuple[int, int]], int]:
+    """The sensor sequence (module docstring) and its switch step, ≡ 9 (mod STATUS_PERIOD)."""
+    up = switches(model, compression(1500))
+    assert up, "the compression does not switch the model's tables (estimate or edges changed?)"
+    lead = [(0, 0)] * ((STATUS_PERIOD - 1 - up[0]) % STATUS_PERIOD)
+    inputs = lead + compression(up[0] + 1 + TAIL_STEPS)
+    assert switches(model, inputs)[0] == up[0] + len(lead)  # zero frames are a pure delay
+    return inputs, up[0] + len(lead)
+
+
+@pytest.mark.bus
+def test_scheduled_firmware_is_bit_exact_and_reports_its_table(vehicle, real_design, can_iface,
+                                                               ecu_binary, tmp_path):
+    assert load_protocol(vehicle).status_period_steps == STATUS_PERIOD
+    inputs, switch = aligned_inputs(real_design.link("scheduled"))
+    assert switch % STATUS_PERIOD == STATUS_PERIOD - 1
+    model = real_design.link("scheduled")
+    defl_m, acc_m_s2 = model.input_scale
+    readings = [(d * defl_m, a * acc_m_s2) for d, a in inputs]
+    expected = [model.step(d, a) for d, a in readings]
+    with firmware_link(can_iface, log_path=tmp_path / "bus.log", period_s=vehicle.dt,
+                       binary=ecu_binary, ecu_tables="scheduled") as link:
+        forces = [link.step(d, a) for d, a in readings]
+        frames = link.frames()
+        reported = np.array(link.active_tables, np.int64)
+    n = len(inputs)
+    assert (frames["sent"], frames["received"], frames["lost"], frames["e2e_errors"]) == \
+        (n, n, 0, 0)
+    steps, tables = reported.T
+    assert list(steps) == list(range(STATUS_PERIOD - 1, n - 1, STATUS_PERIOD))
+    verdict = judge_schedule({"force": np.array(forces), "ref_force": np.array(expected),
+                              "ref_active_table": np.array(model.active),
+                              "ecu_status_step": steps, "ecu_active_table": tables})
+    assert verdict["bit_exact"], verdict
+    assert verdict["active_table_checked"] == len(steps)
+    # the status right after the switch names the new table
+    active = model.active
+    assert tables[list(steps).index(switch)] == active[switch] != active[switch - 1]
+    assert set(tables) == {active[switch - 1], active[switch]}
