@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from hil.sim.robust import format_scheduled
+
 MAX_ROWS = 40
 MAX_COLUMNS = 10
 
@@ -166,6 +168,9 @@ def robust_bench_view(doc: dict) -> str:
                                                 "rel. error", "within 1 %"], runs))
         else:
             out.append(f"No firmware runs over CAN (cars: {bus['choice']}).")
+        if bus.get("scheduled"):
+            line = format_scheduled(bus["scheduled"])
+            out.append(line[0].upper() + line[1:] + ".")
         return "\n\n".join(out)
     except (KeyError, TypeError, AttributeError, StopIteration, IndexError, ValueError):
         return json_view(doc)
