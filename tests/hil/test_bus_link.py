@@ -43,9 +43,10 @@ class Peer(threading.Thread):
         struct.pack_into("<h", data, 2, force_raw)
         return self.force_tx.protect(data)
 
-    def status(self, mode: int, flags: int, rejected: int, missed: int, overruns: int) -> bytes:
+    def status(self, mode: int, flags: int, rejected: int, missed: int, overruns: int,
+               table: int = 0) -> bytes:
         data = bytearray(8)
-        data[1] = mode << 4
+        data[1] = mode << 4 | table << 6  # EcuMode bits 12-13, ActiveTable 14-15
         data[2] = flags
         struct.pack_into("<HHB", data, 3, rejected, missed, overruns)
         return self.status_tx.protect(data)
@@ -152,7 +153,7 @@ def test_ecu_status_is_decoded_and_checked(make_link):
     def with_status(peer, k, echo):
         out = echo_defl(peer, k, echo)
         if k == 0:
-            out.append((STATUS, peer.status(2, 0b101001, 7, 3, 1)))  # FAILSAFE
+            out.append((STATUS, peer.status(2, 0b101001, 7, 3, 1, table=2)))  # FAILSAFE
         if k == 1:
             bad = bytearray(peer.status(1, 0, 0, 0, 0))
             bad[0] ^= 1
@@ -165,9 +166,11 @@ def test_ecu_status_is_decoded_and_checked(make_link):
     status = link.ecu_status()
     assert status == {"mode": "FAILSAFE", "fault_flags": 0b101001,
                       "faults": ["sensor_timeout", "signal_out_of_range", "repeated_frames"],
-                      "rejected_frames": 7, "missed_frames": 3, "overruns": 1, "counter": 0,
-                      "status": "INITIAL"}
+                      "rejected_frames": 7, "missed_frames": 3, "overruns": 1,
+                      "active_table": 2, "counter": 0, "status": "INITIAL"}
     assert link.frames()["status_received"] == 2 and link.frames()["e2e_errors"] == 1
+    # filed under the step whose answer it followed (the first); the bad-CRC one is not kept
+    assert link.active_tables == [(0, 2)]
 
 
 def test_sensor_frames_carry_e2e_and_dbc_scaling(make_link, tmp_path):
