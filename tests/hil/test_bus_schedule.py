@@ -41,32 +41,34 @@ def compression(steps: int) -> list[tuple[int, int]]:
     return out
 
 
-def switches(model, inputs) -> list[int]:
-    """Steps after which the model's active table changed."""
-    _, active = model.controller.run(inputs)
+def switches(active: list[int]) -> list[int]:
+    """Steps after which the active table changed."""
     return [k for k in range(1, len(active)) if active[k] != active[k - 1]]
 
 
-def aligned_inputs(model) -> tuple[list[tuple[int, int]], int]:
-    """The sensor sequence (module docstring) and its switch step, ≡ 9 (mod STATUS_PERIOD)."""
-    up = switches(model, compression(1500))
+def aligned_inputs(model) -> tuple[list[tuple[int, int]], int, list[int], list[int]]:
+    """The sensor sequence (module docstring), its switch step (≡ 9 mod STATUS_PERIOD) and the
+    model's raw forces and tables after every step of it."""
+    up = switches(model.controller.run(compression(1500))[1])
     assert up, "the compression does not switch the model's tables (estimate or edges changed?)"
     lead = [(0, 0)] * ((STATUS_PERIOD - 1 - up[0]) % STATUS_PERIOD)
     inputs = lead + compression(up[0] + 1 + TAIL_STEPS)
-    assert switches(model, inputs)[0] == up[0] + len(lead)  # zero frames are a pure delay
-    return inputs, up[0] + len(lead)
+    forces, active = model.controller.run(inputs)
+    assert switches(active)[0] == up[0] + len(lead)  # zero frames are a pure delay
+    return inputs, up[0] + len(lead), forces, active
 
 
 @pytest.mark.bus
 def test_scheduled_firmware_is_bit_exact_and_reports_its_table(vehicle, real_design, can_iface,
                                                                ecu_binary, tmp_path):
     assert load_protocol(vehicle).status_period_steps == STATUS_PERIOD
-    inputs, switch = aligned_inputs(real_design.link("scheduled"))
-    assert switch % STATUS_PERIOD == STATUS_PERIOD - 1
     model = real_design.link("scheduled")
+    inputs, switch, model_raw, active = aligned_inputs(model)
+    assert switch % STATUS_PERIOD == STATUS_PERIOD - 1
     defl_m, acc_m_s2 = model.input_scale
     readings = [(d * defl_m, a * acc_m_s2) for d, a in inputs]
-    expected = [model.step(d, a) for d, a in readings]
+    assert [model.raw(d, a) for d, a in readings] == [list(y) for y in inputs]
+    expected = [u * model.force_scale for u in model_raw]  # as ScheduledLink.step gives them
     with firmware_link(can_iface, log_path=tmp_path / "bus.log", period_s=vehicle.dt,
                        binary=ecu_binary, ecu_tables="scheduled") as link:
         forces = [link.step(d, a) for d, a in readings]
@@ -78,11 +80,10 @@ def test_scheduled_firmware_is_bit_exact_and_reports_its_table(vehicle, real_des
     steps, tables = reported.T
     assert list(steps) == list(range(STATUS_PERIOD - 1, n - 1, STATUS_PERIOD))
     verdict = judge_schedule({"force": np.array(forces), "ref_force": np.array(expected),
-                              "ref_active_table": np.array(model.active),
+                              "ref_active_table": np.array(active),
                               "ecu_status_step": steps, "ecu_active_table": tables})
     assert verdict["bit_exact"], verdict
     assert verdict["active_table_checked"] == len(steps)
     # the status right after the switch names the new table
-    active = model.active
     assert tables[list(steps).index(switch)] == active[switch] != active[switch - 1]
     assert set(tables) == {active[switch - 1], active[switch]}
