@@ -100,11 +100,14 @@ class RandomProfile:
         decay = np.exp(-omega_c * steps)
         spread = self.sigma * np.sqrt(1.0 - decay ** 2)
         xi = rng.standard_normal(positions.size)
-        z = np.empty(positions.size)
-        z[0] = self.sigma * xi[0]
-        for k in range(steps.size):
-            z[k + 1] = decay[k] * z[k] + spread[k] * xi[k + 1]
-        return z
+        # The recursion in Python floats (the same IEEE products and sums as numpy's scalars, a
+        # fraction of their cost): z_{k+1} = decay_k z_k + spread_k xi_{k+1}.
+        z = [self.sigma * float(xi[0])]
+        last = z[0]
+        for d, s, x in zip(decay.tolist(), spread.tolist(), xi[1:].tolist(), strict=True):
+            last = d * last + s * x
+            z.append(last)
+        return np.array(z)
 
     def describe(self) -> dict:
         return {"type": "iso8608", "class": self.road_class, "n0_per_m": self.n0,

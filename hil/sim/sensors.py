@@ -72,8 +72,13 @@ class SensorModel:
 
     def raw(self, value: float, noise: float) -> int:
         """Raw DBC count of a reading: round(clip(v + b + n, ±FS) / q), clipped to the field."""
-        reading = min(max(value + self.bias + noise, -self.full_scale), self.full_scale)
-        return int(min(max(round(reading / self.scale), self.raw_min), self.raw_max))
+        # Comparisons rather than min/max calls: the bench's closed loop reads twice a period.
+        fs = self.full_scale
+        reading = value + self.bias + noise
+        reading = fs if reading > fs else -fs if reading < -fs else reading
+        count = round(reading / self.scale)
+        return self.raw_max if count > self.raw_max else self.raw_min if count < self.raw_min \
+            else count
 
     def read(self, value: float, noise: float) -> tuple[int, float]:
         """(raw count, physical reading raw·q) of the true ``value`` with noise sample ``noise``."""
