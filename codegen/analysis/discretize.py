@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 STABILITY_MARGIN_MIN = 1e-6  # a discrete loop with spectral radius above 1 − this is refused
 # What the design searches require of every candidate, in the sampled loop at the firmware rate
@@ -281,6 +280,10 @@ def loop_margins(dp: DiscretePlant, dc: DiscreteController, points: int = 4000) 
         values[start:start + 500] = np.abs(1 - (c @ x)[:, 0, 0])
     k = int(np.argmin(values))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
+    # Imported here: the bench's plant needs only zoh, and scipy.optimize costs it a second to
+    # import (far more in the emulated VM).
+    import scipy.optimize
+
     fine = scipy.optimize.minimize_scalar(return_difference, bounds=(lo, hi), method="bounded",
                                           options={"xatol": 1e-9 * hi})
     v, w = (fine.fun, fine.x) if fine.fun < values[k] else (values[k], grid[k])

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import welch
 
 from codegen.inputs.vehicle import Vehicle
 
@@ -121,6 +120,10 @@ def body_acc_psd(acc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     Segments of about 4 s (at most the signal) with Hann windows and 50 % overlap, so a 20 s run
     averages about nine segments and resolves 0.25 Hz.
     """
+    # scipy.signal costs seconds to import (minutes in the emulated VM, which never plots): only
+    # here, where the plots need it.
+    from scipy.signal import welch
+
     acc = _checked(acc)
     nperseg = int(min(acc.size, round(4.0 / dt)))
     return welch(acc, fs=1.0 / dt, nperseg=nperseg)
