@@ -20,7 +20,8 @@ import math
 import os
 import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -220,10 +221,13 @@ def default_out(scenario: str, controller: str, plant_tag: str | None = None) ->
     return base if controller == "firmware" else base / controller
 
 
-def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None, int | None]:
+def _resolve_bus(args, needs_bus: bool, argv: Sequence[str],
+                 while_in_vm: Callable[[], None] | None = None) -> tuple[str | None, int | None]:
     """(iface, None) to run here, or (None, exit code) when the command was re-run in the VM.
 
     The guest skips the plots (matplotlib is slow under emulation); the caller draws them here.
+    ``while_in_vm`` is the host's own work, done while the VM boots and runs (it waits on the
+    emulator, which leaves a core of this machine free).
     """
     if not needs_bus:
         if args.realtime:
@@ -238,7 +242,12 @@ def _resolve_bus(args, needs_bus: bool, argv: Sequence[str]) -> tuple[str | None
         guest_argv += [flag for flag in ("--no-plots", "--no-reference")
                        if not getattr(args, flag[2:].replace("-", "_"))]
         sys.stdout.flush()  # ours before the guest's
-        return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
+        if while_in_vm is None:
+            return None, vm.reexec_in_vm(guest_argv)  # it sets --bus vcan0 for the guest
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            guest = pool.submit(vm.reexec_in_vm, guest_argv)
+            while_in_vm()
+            return None, guest.result()
     return iface, None
 
 
@@ -254,7 +263,15 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
         sample_count(args.duration or sc.duration, vehicle.dt)
         if sc.load is not None and (why := sc.load.too_short(args.duration or sc.duration)):
             raise UsageError(f"--duration: {why}")
-    iface, code = _resolve_bus(args, any(c == "firmware" for _, c, _ in jobs), argv)
+    in_process: dict[int, dict] = {}
+
+    def run_in_process() -> None:  # while the VM runs the firmware jobs
+        for i, (sc, c, out) in enumerate(jobs):
+            if c != "firmware":
+                in_process[i] = _one_run(args, vehicle, design, sc, c, None, out, sensors, plant)
+
+    iface, code = _resolve_bus(args, any(c == "firmware" for _, c, _ in jobs), argv,
+                               run_in_process)
     if code is None:
         return [_one_run(args, vehicle, design, sc, c, iface, out, sensors, plant)
                 for sc, c, out in jobs], None
@@ -262,9 +279,9 @@ def _run_jobs(args, argv: Sequence[str], vehicle, design, jobs: list[tuple[Scena
         return [], code
     # The VM ran the firmware jobs alone; the rest of every job is done here.
     results = []
-    for sc, c, out in jobs:
+    for i, (sc, c, out) in enumerate(jobs):
         if c != "firmware":
-            results.append(_one_run(args, vehicle, design, sc, c, None, out, sensors, plant))
+            results.append(in_process[i])
             continue
         if not args.no_reference:
             add_reference(out, sc, vehicle, design.link("float"), sensors, plant)

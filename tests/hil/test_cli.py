@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -189,6 +190,32 @@ def test_vm_hand_off_end_to_end_plots_on_the_host(design, design_path, monkeypat
     table = stdout[stdout.rindex("scenario "):]
     assert all(f"{s:<12} {c:<10}" in table for s in ("class-b-30", "bump")
                for c in ("firmware", "c2", "passive"))
+
+
+def test_demo_runs_the_in_process_jobs_while_the_vm_runs(design_path, monkeypatch, tmp_path,
+                                                         capsys):
+    """The host's c2 and passive runs are made while the VM runs the firmware jobs: the stand-in
+    VM waits for their results and fails the demo unless they appear meanwhile."""
+    from hil import vm
+    from hil.can import interface
+
+    host_results = [tmp_path / "hil" / s / c / "metrics.json" for s in cli.DEMO_SCENARIOS
+                    for c in ("c2", "passive")]
+    seen = []
+
+    def fake_vm(argv):
+        deadline = time.monotonic() + 60.0
+        while not all(p.exists() for p in host_results) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        seen.append(all(p.exists() for p in host_results))
+        return 9  # a failed guest: its code ends the demo after the host's runs
+
+    monkeypatch.setattr(interface, "resolve_bus", lambda choice: "vm")
+    monkeypatch.setattr(vm, "reexec_in_vm", fake_vm)
+    monkeypatch.setattr(cli, "BUILD", tmp_path)
+    code, _, _ = run_cli(["demo", "--design", str(design_path), "--duration", "0.3",
+                          "--no-plots"], capsys)
+    assert code == 9 and seen == [True]
 
 
 def test_list_and_module_entry_point():
