@@ -253,7 +253,10 @@ def _simulate_timed(scenario: Scenario, vehicle: Vehicle, links: list[Controller
     noise = list(map(tuple, sensors.noise(n, seed).tolist()))
     plant = plant or PlantSpec(vehicle)
     fast = _on_period_map(plant, scenario)
-    update = PeriodUpdate.build(QuarterCar(plant.vehicle, substeps), road, n) if fast else None
+    # One discretised car (a matrix exponential: much of the set-up) serves the map and every
+    # loop; the loops read it and never step it.
+    car = QuarterCar(plant.vehicle, substeps) if fast else None
+    update = PeriodUpdate.build(car, road, n) if fast else None
     seconds = [time.monotonic() - started]
     # The loops do not interact: each runs whole, the first (the one under test) with progress.
     traces = []
@@ -261,8 +264,7 @@ def _simulate_timed(scenario: Scenario, vehicle: Vehicle, links: list[Controller
         started = time.monotonic()
         shown = progress if i == 0 else None
         if fast:
-            traces.append(_closed_loop(link, QuarterCar(plant.vehicle, substeps), update,
-                                       sensors, noise, shown))
+            traces.append(_closed_loop(link, car, update, sensors, noise, shown))
         else:
             traces.append(_Loop(plant, link, sensors, n, substeps, scenario).run(
                 road, noise, substeps, shown))
