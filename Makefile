@@ -62,9 +62,11 @@ TEST_PARTS := lint test-layout regen-check report-check test-codegen test-firmwa
               cross-test test-hil test-report
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
+# regen writes design.json too; naming design-json here as well made make, which does not know
+# that, design a second time on a fresh build (it had seen design.json missing).
 demo: system-deps $(VENV_STAMP)
 	@$(TIMED) demo -- $(MAKE) --no-print-directory demo-run
-demo-run: regen firmware design-json
+demo-run: regen firmware
 	$(PY) -m hil demo --bus auto
 
 lint: $(VENV_STAMP) lint-c
