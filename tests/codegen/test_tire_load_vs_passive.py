@@ -1,12 +1,12 @@
 """``[design] tire_load_rms_max_vs_passive = k``: a point on the comfort / road-holding front.
 
 On every car of the box the design's RMS dynamic tyre load must be at most k × that car's passive
-RMS tyre load. Checked here on a small box (the paper's sprung-mass range, no other tolerance)
-so that each full design takes a few seconds: the cap holds on every car, recomputed from the
-bare quarter car (no actuator: the passive car applies no force); the cap binds at k = 1.0 (the
-design at k = 1.3 breaks it); comfort moves as the lower bound with that cap says (tighter cap,
-worse comfort, never below the bound); a cap nothing meets fails naming the requirement and the
-car; a bad value is refused naming the field.
+RMS tyre load. Checked here on a small box (the paper's sprung-mass range, no other tolerance,
+no actuator axis) so that each full design takes a few seconds: the cap holds on every car,
+recomputed from the bare quarter car (no actuator: the passive car applies no force); the cap
+binds at k = 1.0 (the design at k = 1.3 breaks it); comfort moves as the lower bound with that cap
+says (tighter cap, worse comfort, never below the bound); a cap nothing meets fails naming the
+requirement and the car; a bad value is refused naming the field.
 """
 
 from __future__ import annotations
@@ -37,6 +37,9 @@ def vehicle_file(tmp_path: Path, cap: float | str | None) -> Path:
                 "unsprung_mass_tolerance", "interior_points"):
         text, n = re.subn(rf"^{key} = [0-9.]+", f"{key} = 0", text, flags=re.MULTILINE)
         assert n == 1, key
+    # the actuator axis off too: the passive car, the reference here, does not see it
+    text, n = re.subn(r"^actuator_bandwidth_hz = .*$", "", text, flags=re.MULTILINE)
+    assert n == 1, "actuator_bandwidth_hz"
     if cap is not None:
         text = text.replace("\nmax_evaluations", f"\ntire_load_rms_max_vs_passive = {cap}"
                                                   "\nmax_evaluations")
