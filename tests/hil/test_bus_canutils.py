@@ -35,13 +35,13 @@ def test_cansend_drives_the_ecu_and_candump_shows_its_frames(can_iface, ecu_bina
         while 0 <= can_receivers(can_iface) <= before and time.monotonic() < deadline:
             time.sleep(0.01)
         if can_receivers(can_iface) < 0:
-            time.sleep(0.5)
+            time.sleep(2.0)  # no receiver list to watch: give candump time to bind (TCG VM)
         try:
             for k in range(FRAMES):
                 subprocess.run(["cansend", can_iface,
                                 f"100#{sensor_frame_hex(db, k % 15, 0.005 * k, -1.5)}"],
                                check=True)
-            time.sleep(0.3)
+            time.sleep(1.0)  # the last ForceCmd, on a slow VM
         finally:
             dump.terminate()
             out, _ = dump.communicate(timeout=5)

@@ -2,7 +2,7 @@
 bit-exact model (``codegen.implement.scheduling`` through ``hil.sim.controllers.ScheduledLink``).
 
 The ECU is fed a sensor sequence made for the check, not a bench run: a payload's worth of
-compression that switches the tables up after about 1.4 s (a bench payload-step needs 4.4 s
+compression that switches the tables up after about 2.4 s (a bench payload-step needs 4.4 s
 before its switch; ``python -m hil run --scenario payload-step --controller firmware --tables
 scheduled`` and ``python -m hil robust`` run that). Leading zero frames, which leave the model's
 state at zero, delay the sequence so that the switch lands on the 10th period of a status cycle:
@@ -28,6 +28,7 @@ KICK_STEPS = 700         # a large deflection first, so the estimate crosses the
 # frame beyond it); about 155 and 115 kg on the spring
 KICK, HOLD = 9500, 7000
 TAIL_STEPS = 3 * STATUS_PERIOD
+SEARCH_STEPS = 4000     # the model's switch is looked for this far (2.4 s with today's tables)
 
 
 def compression(steps: int) -> list[tuple[int, int]]:
@@ -49,7 +50,7 @@ def switches(active: list[int]) -> list[int]:
 def aligned_inputs(model) -> tuple[list[tuple[int, int]], int, list[int], list[int]]:
     """The sensor sequence (module docstring), its switch step (≡ 9 mod STATUS_PERIOD) and the
     model's raw forces and tables after every step of it."""
-    up = switches(model.controller.run(compression(1500))[1])
+    up = switches(model.controller.run(compression(SEARCH_STEPS))[1])
     assert up, "the compression does not switch the model's tables (estimate or edges changed?)"
     lead = [(0, 0)] * ((STATUS_PERIOD - 1 - up[0]) % STATUS_PERIOD)
     inputs = lead + compression(up[0] + 1 + TAIL_STEPS)
