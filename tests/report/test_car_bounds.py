@@ -22,9 +22,10 @@ from codegen.model.variants import box
 from report import tradeoff
 
 ROBUSTNESS = Path(__file__).resolve().parents[2] / "build" / "codegen" / "robustness.json"
-# nominal, the lightest and the heaviest corners, two interior points
-CARS = ("nominal", "ms 180 kg, ks -1, cs -1, kt +1, mu +1", "ms 180 kg, ks +1, cs +1, kt -1, mu -1",
-        "ms 420 kg, ks -1, cs +1, kt +1, mu -1")
+# nominal, the lightest and the heaviest corners (with the slow actuator), two interior points
+CARS = ("nominal", "ms 180 kg, ks -1, cs -1, kt +1, mu +1, act 12 Hz",
+        "ms 180 kg, ks +1, cs +1, kt -1, mu -1, act 12 Hz",
+        "ms 420 kg, ks -1, cs +1, kt +1, mu -1, act 100 Hz")
 INTERIOR = 2
 
 
