@@ -194,25 +194,60 @@ class StateSpace:
     dt: float | None
 
 
+def stack_plants(plants) -> DiscretePlant:
+    """Several sampled plants of one shape as one: every matrix gets a leading car axis, so that
+    :func:`discrete_closed_loop`, :func:`spectral_radius` and :func:`plant_response` treat a
+    whole box of cars in one call."""
+    plants = list(plants)
+    if not plants:
+        raise DiscretizationError("stack_plants: no plants")
+    dts = {p.dt for p in plants}
+    if len(dts) != 1:
+        raise DiscretizationError(f"stack_plants: plants at different rates {sorted(dts)}")
+    fields = ("A", "Bu", "Bw", "Cy", "Dyu", "Dyw", "Cz", "Dzu")
+    for name in fields:
+        shapes = {np.shape(getattr(p, name)) for p in plants}
+        if len(shapes) != 1:
+            raise DiscretizationError(f"stack_plants: {name} of different shapes {sorted(shapes)}")
+    return DiscretePlant(*(np.stack([getattr(p, name) for p in plants]) for name in fields),
+                         dts.pop())
+
+
+def take_plants(dp: DiscretePlant, index) -> DiscretePlant:
+    """The cars ``index`` (an index array) of a stacked plant (:func:`stack_plants`)."""
+    return DiscretePlant(dp.A[index], dp.Bu[index], dp.Bw[index], dp.Cy[index], dp.Dyu[index],
+                         dp.Dyw[index], dp.Cz[index], dp.Dzu[index], dp.dt)
+
+
 def discrete_closed_loop(dp: DiscretePlant, dc: DiscreteController) -> StateSpace:
     """Unclamped sampled loop w → z, states [x, p = u_{k−1}, xc].
 
     u_k = Cc xc + Dc (Cy x + Dyu p + Dyw w);  x⁺ = Φ x + Γu u + Γw w;  p⁺ = u;
     xc⁺ = Ac xc + Bc y + Ec u;  z = Cz x + Dzu u.
+
+    A stacked plant (:func:`stack_plants`) gives the loops of all its cars, stacked the same way.
     """
-    n, nc = dp.A.shape[0], dc.nx
-    ny, nw = dp.Dyw.shape
+    batch = dp.A.shape[:-2]
+    n, nc = dp.A.shape[-1], dc.nx
+    ny, nw = dp.Dyw.shape[-2:]
+
+    def zeros(rows: int, cols: int) -> np.ndarray:
+        return np.zeros((*batch, rows, cols))
+
+    def same(m: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(m, (*batch, *m.shape))
+
     # y = Ly s + Dyw w, u = Lu s + Ku w with s = [x, p, xc]
-    ly = np.hstack([dp.Cy, dp.Dyu, np.zeros((ny, nc))])
-    lu = np.hstack([dc.D @ dp.Cy, dc.D @ dp.Dyu, dc.C])
+    ly = np.concatenate([dp.Cy, dp.Dyu, zeros(ny, nc)], axis=-1)
+    lu = np.concatenate([dc.D @ dp.Cy, dc.D @ dp.Dyu, same(dc.C)], axis=-1)
     ku = dc.D @ dp.Dyw
-    a = np.vstack([
-        np.hstack([dp.A, np.zeros((n, 1)), np.zeros((n, nc))]) + dp.Bu @ lu,
+    a = np.concatenate([
+        np.concatenate([dp.A, zeros(n, 1), zeros(n, nc)], axis=-1) + dp.Bu @ lu,
         lu,
-        np.hstack([np.zeros((nc, n + 1)), dc.A]) + dc.B @ ly + dc.E @ lu,
-    ])
-    b = np.vstack([dp.Bw + dp.Bu @ ku, ku, dc.B @ dp.Dyw + dc.E @ ku])
-    c = np.hstack([dp.Cz, np.zeros((dp.Cz.shape[0], 1 + nc))]) + dp.Dzu @ lu
+        np.concatenate([zeros(nc, n + 1), same(dc.A)], axis=-1) + dc.B @ ly + dc.E @ lu,
+    ], axis=-2)
+    b = np.concatenate([dp.Bw + dp.Bu @ ku, ku, dc.B @ dp.Dyw + dc.E @ ku], axis=-2)
+    c = np.concatenate([dp.Cz, zeros(dp.Cz.shape[-2], 1 + nc)], axis=-1) + dp.Dzu @ lu
     d = dp.Dzu @ ku
     return StateSpace(a, b, c, d, dp.dt)
 
@@ -253,48 +288,111 @@ class LoopMargins:
     phase_deg: float
 
 
+def plant_response(dp: DiscretePlant, freqs_rad_s: np.ndarray) -> np.ndarray:
+    """P(e^{jωT}) = Cy (zI − Φ)⁻¹ Γu + Dyu z⁻¹ from the applied force to the measurements, the
+    plant's side of :func:`loop_margins_many` (the controller does not enter it, so a box keeps
+    it for every check).
+
+    ``freqs_rad_s``: (points,) for one or a stacked plant, or (cars, points) for a stacked plant.
+    Returns (cars, points, ny) for a stacked plant, (points, ny) for one.
+    """
+    single = dp.A.ndim == 2
+    a = dp.A[None] if single else dp.A
+    cars, n = a.shape[0], a.shape[-1]
+    w = np.broadcast_to(np.asarray(freqs_rad_s, float), (cars, np.shape(freqs_rad_s)[-1]))
+    z = np.exp(1j * w * dp.dt)                                     # (cars, points)
+    lhs = z[..., None, None] * np.eye(n) - a[:, None]
+    rhs = np.broadcast_to((dp.Bu[None] if single else dp.Bu)[:, None], (*z.shape, n, 1))
+    x = np.linalg.solve(lhs, rhs)
+    cy = (dp.Cy[None] if single else dp.Cy)[:, None]
+    dyu = (dp.Dyu[None] if single else dp.Dyu)[:, None]
+    p = (cy @ x)[..., 0] + dyu[..., 0] / z[..., None]
+    return p[0] if single else p
+
+
+def _controller_response(dc: DiscreteController, freqs_rad_s: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """K_y(z) = Cc (zI − Ac)⁻¹ Bc + Dc (…, ny) and K_u(z) = Cc (zI − Ac)⁻¹ Ec (…): u_cmd = K_y y +
+    K_u u_a for the applied force u_a."""
+    w = np.asarray(freqs_rad_s, float)
+    if dc.nx == 0:
+        return np.broadcast_to(dc.D[0], (*w.shape, dc.D.shape[1])), np.zeros(w.shape)
+    z = np.exp(1j * w * dc.dt)
+    inputs = np.hstack([dc.B, dc.E])
+    x = np.linalg.solve(z[..., None, None] * np.eye(dc.nx) - dc.A,
+                        np.broadcast_to(inputs, (*w.shape, *inputs.shape)))
+    k = (dc.C @ x)[..., 0, :]
+    return k[..., :-1] + dc.D[0], k[..., -1]
+
+
+def loop_margins_many(dp: DiscretePlant, dc: DiscreteController, grid: np.ndarray,
+                      grid_response: np.ndarray | None = None) -> list[LoopMargins]:
+    """:func:`loop_margins` of one controller on every car of a stacked plant (one per car).
+
+    The loop broken at the applied force: G = −(K_y P + K_u) (:func:`plant_response`,
+    ``_controller_response``), |1 + G| on ``grid`` (rad/s; ``grid_response`` is
+    ``plant_response(dp, grid)`` when the caller keeps it), then a golden-section search, on all
+    cars at once, between the two grid points around each car's minimum, to 1e-9 of Nyquist.
+    """
+    if dp.A.ndim == 2:
+        dp = stack_plants([dp])
+    grid = np.asarray(grid, float)
+    p = plant_response(dp, grid) if grid_response is None else grid_response
+    ky, ku = _controller_response(dc, grid)
+
+    def distance(resp: np.ndarray, ky: np.ndarray, ku: np.ndarray) -> np.ndarray:
+        return np.abs(1 - (np.sum(ky * resp, axis=-1) + ku))
+
+    values = distance(p, ky, ku)                                   # (cars, points)
+    cars = np.arange(values.shape[0])
+    k = np.argmin(values, axis=1)
+    lo, hi = grid[np.maximum(k - 1, 0)], grid[np.minimum(k + 1, len(grid) - 1)]
+
+    def at(w: np.ndarray) -> np.ndarray:
+        resp = plant_response(dp, w[:, None])[:, 0]
+        ky_w, ku_w = _controller_response(dc, w)
+        return distance(resp, ky_w, ku_w)
+
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    tol = 1e-9 * hi
+    x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+    f1, f2 = at(x1), at(x2)
+    while np.any(hi - lo > tol):
+        left = f1 < f2                     # the minimum is in [lo, x2], else in [x1, hi]
+        lo, hi = np.where(left, lo, x1), np.where(left, x2, hi)
+        x1, x2 = (np.where(left, hi - ratio * (hi - lo), x2),
+                  np.where(left, x1, lo + ratio * (hi - lo)))
+        fnew = at(np.where(left, x1, x2))
+        f1, f2 = np.where(left, fnew, f2), np.where(left, f1, fnew)
+    fine_w = np.where(f1 < f2, x1, x2)
+    fine_v = np.minimum(f1, f2)
+    better = fine_v < values[cars, k]
+    vs = np.where(better, fine_v, values[cars, k])
+    ws = np.where(better, fine_w, grid[k])
+    return [LoopMargins(float(v), float(w), 1 / (1 + v), 1 / (1 - v) if v < 1 else np.inf,
+                        float(np.degrees(2 * np.arcsin(min(v / 2, 1.0)))))
+            for v, w in zip(vs, ws, strict=True)]
+
+
+def margin_grid(dt: float, points: int) -> np.ndarray:
+    """The log frequency grid of the margins: 1e-3 rad/s to Nyquist."""
+    return np.geomspace(1e-3, np.pi / dt, points)
+
+
 def loop_margins(dp: DiscretePlant, dc: DiscreteController, points: int = 4000) -> LoopMargins:
     """Vector margin at the plant input on a log grid refined around its minimum.
 
     Loop broken at the applied force u_a: x⁺ = Φ x + Γu u_a, p⁺ = u_a, y = Cy x + Dyu p,
-    xc⁺ = Ac xc + Bc y + Ec u_a, u_cmd = Cc xc + Dc y; G = −u_cmd/u_a.
+    xc⁺ = Ac xc + Bc y + Ec u_a, u_cmd = Cc xc + Dc y; G = −u_cmd/u_a (:func:`loop_margins_many`).
     """
-    n, nc = dp.A.shape[0], dc.nx
-    a = np.block([[dp.A, np.zeros((n, 1)), np.zeros((n, nc))],
-                  [np.zeros((1, n + 1 + nc))],
-                  [dc.B @ dp.Cy, dc.B @ dp.Dyu, dc.A]])
-    b = np.vstack([dp.Bu, np.ones((1, 1)), dc.E])
-    c = np.hstack([dc.D @ dp.Cy, dc.D @ dp.Dyu, dc.C])
-    eye = np.eye(a.shape[0])
-
-    def return_difference(w: float) -> float:
-        g = -(c @ np.linalg.solve(np.exp(1j * w * dp.dt) * eye - a, b))[0, 0]
-        return abs(1 + g)
-
-    grid = np.geomspace(1e-3, np.pi / dp.dt, points)
-    # the grid in one batched solve (same values as return_difference, far less overhead)
-    values = np.empty(points)
-    for start in range(0, points, 500):
-        z = np.exp(1j * grid[start:start + 500] * dp.dt)
-        x = np.linalg.solve(z[:, None, None] * eye - a, np.broadcast_to(b, (len(z), *b.shape)))
-        values[start:start + 500] = np.abs(1 - (c @ x)[:, 0, 0])
-    k = int(np.argmin(values))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
-    # Imported here: the bench's plant needs only zoh, and scipy.optimize costs it a second to
-    # import (far more in the emulated VM).
-    import scipy.optimize
-
-    fine = scipy.optimize.minimize_scalar(return_difference, bounds=(lo, hi), method="bounded",
-                                          options={"xatol": 1e-9 * hi})
-    v, w = (fine.fun, fine.x) if fine.fun < values[k] else (values[k], grid[k])
-    return LoopMargins(float(v), float(w), 1 / (1 + v), 1 / (1 - v) if v < 1 else np.inf,
-                       float(np.degrees(2 * np.arcsin(min(v / 2, 1.0)))))
+    return loop_margins_many(dp, dc, margin_grid(dp.dt, points))[0]
 
 
-def spectral_radius(ss: StateSpace) -> float:
-    """max |λ(A)| (discrete) or max Re λ(A) (continuous)."""
+def spectral_radius(ss: StateSpace) -> float | np.ndarray:
+    """max |λ(A)| (discrete) or max Re λ(A) (continuous); one per loop for stacked loops."""
     lam = np.linalg.eigvals(ss.A)
-    return float(np.max(np.abs(lam)) if ss.dt else np.max(lam.real))
+    out = np.max(np.abs(lam), axis=-1) if ss.dt else np.max(lam.real, axis=-1)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def hinf_norm(ss: StateSpace) -> tuple[float, float]:

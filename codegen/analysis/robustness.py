@@ -191,6 +191,15 @@ class Box:
         self.nominal_ms = vehicle.ms if operating_ms is None else float(operating_ms)
         self.order = list(range(len(self.cars)))   # check order: last failing car first
         self.dyu = design_plant(vehicle).Dyu
+        # The box as stacked plants (one leading car axis): each check closes every car's loop,
+        # and takes its poles, in one call; the plants' frequency responses on the margin grid
+        # do not depend on the controller, so they are kept.
+        self.stacked = tuple(dz.stack_plants([c.sampled[k] for c in self.cars])
+                             for k in range(self.extra + 1))
+        self.stacked_shorter = tuple(dz.stack_plants([c.shorter[k] for c in self.cars])
+                                     for k in range(len(self.cars[0].shorter)))
+        self.margin_grid = dz.margin_grid(vehicle.dt, MARGIN_POINTS)
+        self.margin_response = dz.plant_response(self.stacked[0], self.margin_grid)
 
     def discrete(self, ctrl) -> dz.DiscreteController:
         """The controller as the firmware runs it (one for every car; passive: u = 0)."""
@@ -234,28 +243,29 @@ class Box:
             return BoxCheck(text, req, self.cars[i].variant.name, ordered)
 
         order = list(self.order)
+        # The first car of the order (the last to refuse) alone first: most refusals need no more.
+        radii = self._radii(dc, np.array(order[:1]))
         for i in order:
-            car = self.cars[i]
-            rho = dz.spectral_radius(dz.discrete_closed_loop(car.sampled[0], dc))
-            rows[i] = CarResult(car.variant.name, rho, [])
+            if i not in radii:
+                radii |= self._radii(dc, np.array(order[1:]))
+            rho, delayed, shorter = radii[i]
+            rows[i] = CarResult(self.cars[i].variant.name, rho, [])
             if not stable(i):
                 if fail("stable", i, f"sampled loop max|λ| {rho:.6f} > "
                         f"{dz.SAMPLED_RADIUS_MAX:.6f}"):
                     return done()
                 continue
-            rows[i].delayed_radius = [dz.spectral_radius(dz.discrete_closed_loop(dp, dc))
-                                      for dp in car.sampled[1:]]
-            bad = [k + 1 for k, r in enumerate(rows[i].delayed_radius) if not r < 1.0]
+            rows[i].delayed_radius = delayed
+            bad = [k + 1 for k, r in enumerate(delayed) if not r < 1.0]
             if bad and fail("delay_margin", i, f"unstable with {bad[0]} extra sample(s) of "
-                            f"delay (max|λ| {rows[i].delayed_radius[bad[0] - 1]:.6f}), "
+                            f"delay (max|λ| {delayed[bad[0] - 1]:.6f}), "
                             f"{self.extra} required"):
                 return done()
-            rows[i].shorter_radius = [dz.spectral_radius(dz.discrete_closed_loop(dp, dc))
-                                      for dp in car.shorter]
-            bad = [k + 1 for k, r in enumerate(rows[i].shorter_radius) if not r < 1.0]
+            rows[i].shorter_radius = shorter
+            bad = [k + 1 for k, r in enumerate(shorter) if not r < 1.0]
             if bad and fail("delay_margin", i, f"unstable with the delay {bad[0]} sample(s) "
-                            f"shorter (max|λ| {rows[i].shorter_radius[bad[0] - 1]:.6f}), "
-                            f"{len(car.shorter)} required"):
+                            f"shorter (max|λ| {shorter[bad[0] - 1]:.6f}), "
+                            f"{len(shorter)} required"):
                 return done()
         live = [i for i in order if stable(i)]
         k0 = self.deflection_dc_gain(dc)
@@ -268,8 +278,12 @@ class Box:
             worst, ratio = a.worst
             if ratio > 1.0 and fail("random_road", i, f"{worst} at {ratio:.3f} x limit"):
                 return done()
+        index = np.array(live, dtype=int)
+        margins = dict(zip(live, dz.loop_margins_many(
+            dz.take_plants(self.stacked[0], index), dc, self.margin_grid,
+            self.margin_response[index]), strict=True)) if live else {}
         for i in live:
-            m = dz.loop_margins(self.cars[i].sampled[0], dc, MARGIN_POINTS)
+            m = margins[i]
             rows[i].disk_margin, rows[i].disk_margin_freq_rad_s = m.vector, m.freq_rad_s
             if m.vector < self.disk_margin_min and fail(
                     "disk_margin", i, f"min |1 + L| {m.vector:.3f} < {self.disk_margin_min:g} "
@@ -306,9 +320,26 @@ class Box:
             if ratios[worst] > 1.0 and fail("bump", i, f"{worst} at {ratios[worst]:.3f} x limit"):
                 return done()
         if report:
-            for i in live:
-                rows[i].delay_margin_samples = self.delay_margin(self.cars[i], dc)
+            for i, n in zip(live, self.delay_margins(dc, live), strict=True):
+                rows[i].delay_margin_samples = n
         return done()
+
+    def _radii(self, dc: dz.DiscreteController, index: np.ndarray
+               ) -> dict[int, tuple[float, list[float], list[float]]]:
+        """Per car of ``index``: max|λ| of the sampled loop, with 1 … extra samples more delay,
+        and with 1, 2, … samples less (down to the shortest delay)."""
+        if not len(index):
+            return {}
+
+        def radii(stacked: dz.DiscretePlant) -> np.ndarray:
+            return np.atleast_1d(dz.spectral_radius(dz.discrete_closed_loop(
+                dz.take_plants(stacked, index), dc)))
+
+        base = radii(self.stacked[0])
+        delayed = np.array([radii(s) for s in self.stacked[1:]]).reshape(-1, len(index))
+        shorter = np.array([radii(s) for s in self.stacked_shorter]).reshape(-1, len(index))
+        return {int(i): (float(base[j]), [float(r) for r in delayed[:, j]],
+                         [float(r) for r in shorter[:, j]]) for j, i in enumerate(index)}
 
     def payload_force(self, car: Car) -> float:
         """Δm g (N): the weight of that car's payload over the operating point."""
@@ -332,12 +363,24 @@ class Box:
         m = np.eye(dc.nx) - dc.A - dc.E @ dc.C
         return float((dc.C @ np.linalg.solve(m, dc.B + dc.E @ dc.D) + dc.D)[0, 0])
 
-    def delay_margin(self, car: Car, dc: dz.DiscreteController) -> int:
-        """The largest n ≤ DELAY_SCAN_MAX such that every delay of delay_samples + 0 … n samples
-        gives a stable sampled loop on this car."""
+    def delay_margins(self, dc: dz.DiscreteController, cars: list[int]) -> list[int]:
+        """Per car: the largest n ≤ DELAY_SCAN_MAX such that every delay of delay_samples + 0 … n
+        samples gives a stable sampled loop (the cars still stable at n are tried at n + 1
+        together)."""
+        margin = dict.fromkeys(cars, DELAY_SCAN_MAX)
+        alive = list(cars)
         for n in range(1, DELAY_SCAN_MAX + 1):
-            dp = (car.sampled[n] if n < len(car.sampled) else
-                  dz.with_sample_delay(car.zoh, int(car.vehicle.actuator.delay_samples) + n))
-            if not dz.spectral_radius(dz.discrete_closed_loop(dp, dc)) < 1.0:
-                return n - 1
-        return DELAY_SCAN_MAX
+            if not alive:
+                break
+            if n < len(self.stacked):
+                plants = dz.take_plants(self.stacked[n], np.array(alive))
+            else:
+                plants = dz.stack_plants([dz.with_sample_delay(
+                    self.cars[i].zoh, int(self.cars[i].vehicle.actuator.delay_samples) + n)
+                    for i in alive])
+            radii = np.atleast_1d(dz.spectral_radius(dz.discrete_closed_loop(plants, dc)))
+            for i, r in zip(list(alive), radii, strict=True):
+                if not r < 1.0:
+                    margin[i] = n - 1
+                    alive.remove(i)
+        return [margin[i] for i in cars]

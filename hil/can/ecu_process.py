@@ -3,8 +3,8 @@
 CLI (docs/architecture.md): ``suspension-ecu --iface IFACE [--mode triggered|periodic]
 [--timeout-ms N] [--tables one|scheduled]``; it exits 0 on SIGTERM, 2 on bad arguments and 3
 when the interface is missing or down. :class:`EcuProcess` starts it, waits until its CAN socket
-is registered on the interface (so the first sensor frame is not lost), and on stop checks that it
-exited with 0.
+is bound (it prints its banner, ``suspension-ecu: IFACE, … mode, …``, on stderr only after the
+bind, so the first sensor frame is not lost), and on stop checks that it exited with 0.
 """
 
 from __future__ import annotations
@@ -19,31 +19,12 @@ REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BINARY = REPO / "build" / "firmware" / "suspension-ecu"
 ECU_MODES = ("triggered", "periodic")
 ECU_TABLES = ("one", "scheduled")  # the one controller table, or the load-scheduled tables
-PROC_CAN = Path("/proc/net/can")
-READY_TIMEOUT_S = 10.0
+READY_TIMEOUT_S = 60.0      # generous: a cold TCG VM can take seconds to exec a binary
 STOP_TIMEOUT_S = 5.0
 
 
 class EcuProcessError(RuntimeError):
     """The ECU could not be started, died, or did not exit cleanly; the message has its output."""
-
-
-def can_receivers(iface: str) -> int:
-    """Number of CAN receive filters registered on ``iface`` (all rcvlist_* tables), -1 if unknown.
-
-    Every bound raw CAN socket registers at least one, so a rise after starting the ECU shows its
-    socket is listening.
-    """
-    if not PROC_CAN.is_dir():
-        return -1
-    count = 0
-    for table in PROC_CAN.glob("rcvlist_*"):
-        try:
-            lines = table.read_text().splitlines()
-        except OSError:
-            return -1
-        count += sum(1 for line in lines if line.split()[:1] == [iface])
-    return count
 
 
 class EcuProcess:
@@ -97,7 +78,7 @@ class EcuProcess:
             raise EcuProcessError(f"firmware binary {self.binary} does not exist or is not "
                                   f"executable; build it with `make firmware`")
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        before = can_receivers(self.iface)
+        banner = f"suspension-ecu: {self.iface}, "
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL)
@@ -107,16 +88,13 @@ class EcuProcess:
             if self.returncode is not None:
                 self.proc = None
                 raise self._died("exited at start")
-            if before < 0:
-                time.sleep(0.5)  # no /proc/net/can to watch: give it time to bind
-                return self
-            if can_receivers(self.iface) > before:
+            if any(line.startswith(banner) for line in self.output().splitlines()):
                 return self
             if time.monotonic() > deadline:
                 self.stop(check=False)
                 raise EcuProcessError(f"{self.binary.name} did not open a CAN socket on "
-                                      f"{self.iface} within {READY_TIMEOUT_S:.0f} s; output:\n"
-                                      f"{self.output()}")
+                                      f"{self.iface} within {READY_TIMEOUT_S:.0f} s (no banner "
+                                      f"'{banner}…'); output:\n{self.output()}")
             time.sleep(0.005)
 
     def running(self) -> bool:

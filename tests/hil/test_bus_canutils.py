@@ -4,7 +4,9 @@ it (in the VM under `make test-hil`)."""
 from __future__ import annotations
 
 import io
+import queue
 import subprocess
+import threading
 import time
 
 import pytest
@@ -12,9 +14,11 @@ from cantools.logreader import Parser
 
 from codegen.inputs.protocol import load_database
 from hil.can.e2e import E2EReceiver, E2EStatus, protect
-from hil.can.ecu_process import EcuProcess, can_receivers
+from hil.can.ecu_process import EcuProcess
 
 FRAMES = 12
+CANDUMP_START_TIMEOUT_S = 60
+PROBE_ID = 0x7F0  # not a frame of the DBC, and outside the ECU's receive filter
 
 
 def sensor_frame_hex(db, counter: int, defl_m: float, acc_m_s2: float) -> str:
@@ -28,15 +32,28 @@ def test_cansend_drives_the_ecu_and_candump_shows_its_frames(can_iface, ecu_bina
     db = load_database()
     with EcuProcess(can_iface, log_path=tmp_path / "ecu.log", binary=ecu_binary,
                     timeout_ms=60_000):
-        before = can_receivers(can_iface)
-        dump = subprocess.Popen(["candump", "-L", f"{can_iface},200:7FF,300:7FF"],
+        # Line-buffered, so that the probe shows as soon as candump has it. The probe's id is
+        # outside the ECU's receive filter: it tells that candump listens before the first
+        # sensor frame goes out (a cold TCG VM can take seconds to start it).
+        dump = subprocess.Popen(["stdbuf", "-oL", "candump", "-L",
+                                 f"{can_iface},200:7FF,300:7FF,{PROBE_ID:03X}:7FF"],
                                 stdout=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 5
-        while 0 <= can_receivers(can_iface) <= before and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if can_receivers(can_iface) < 0:
-            time.sleep(2.0)  # no receiver list to watch: give candump time to bind (TCG VM)
+        lines: queue.Queue[str] = queue.Queue()
+        reader = threading.Thread(target=lambda: [lines.put(line) for line in dump.stdout],
+                                  daemon=True)
+        reader.start()
+        seen: list[str] = []
         try:
+            deadline = time.monotonic() + CANDUMP_START_TIMEOUT_S
+            while not any(f" {PROBE_ID:03X}#" in line for line in seen):
+                assert dump.poll() is None, "candump exited at start"
+                assert time.monotonic() < deadline, \
+                    f"candump showed no probe frame within {CANDUMP_START_TIMEOUT_S} s"
+                subprocess.run(["cansend", can_iface, f"{PROBE_ID:03X}#00"], check=True)
+                try:
+                    seen.append(lines.get(timeout=0.2))
+                except queue.Empty:
+                    pass
             for k in range(FRAMES):
                 subprocess.run(["cansend", can_iface,
                                 f"100#{sensor_frame_hex(db, k % 15, 0.005 * k, -1.5)}"],
@@ -44,7 +61,11 @@ def test_cansend_drives_the_ecu_and_candump_shows_its_frames(can_iface, ecu_bina
             time.sleep(1.0)  # the last ForceCmd, on a slow VM
         finally:
             dump.terminate()
-            out, _ = dump.communicate(timeout=5)
+            dump.wait(timeout=5)
+            reader.join(timeout=5)
+    while not lines.empty():
+        seen.append(lines.get())
+    out = "".join(line for line in seen if f" {PROBE_ID:03X}#" not in line)
     frames = [f for _, f in Parser(io.StringIO(out)).iterlines() if f is not None]
     forces = [f for f in frames if f.frame_id == 0x200]
     statuses = [f for f in frames if f.frame_id == 0x300]

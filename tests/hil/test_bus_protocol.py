@@ -177,8 +177,17 @@ def test_fault_failsafe_ramp_and_recovery(fault, can_iface, ecu_binary, tmp_path
     back = next(i for i in range(trip + RAMP_PERIODS, len(forces)) if forces[i] != 0)
     assert trip + RECOVERY_PERIODS - 1 <= back <= trip + RECOVERY_PERIODS + 1, (trip, back)
     after = [s for at, s in d.statuses if at > trip + 1]
+    if fault == "silence":
+        # EcuStatus frames of the ECU's own silent periods can still be queued when the bench
+        # resumes (a slow VM lags the ECU's 1 kHz); they say FAILSAFE and come before any status
+        # of the resumed run.
+        while after and after[0].mode == "FAILSAFE":
+            after.pop(0)
     modes = [s.mode for s in after]
     assert modes[0] == "RECOVERY" and modes[-1] == "ACTIVE", modes
+    # never back: RECOVERY, then ACTIVE
+    assert set(modes) <= {"RECOVERY", "ACTIVE"}, modes
+    assert modes == sorted(modes, key=["RECOVERY", "ACTIVE"].index), modes
     assert all(s.fault_flags & FAULT_BITS[flag] for s in after if s.mode == "RECOVERY")
     assert faults(after[-1]) == 0
     assert link.frames()["lost"] == 0 and link.frames()["e2e_errors"] == 0

@@ -146,6 +146,10 @@ def test_run_in_vm_refuses_when_no_vm_is_possible(monkeypatch):
 # ---- hil.can.ecu_process -------------------------------------------------------------------------
 
 
+# What the ECU prints on stderr once its socket is bound (the stand-ins get --iface IFACE first).
+BANNER = 'echo "suspension-ecu: $2, triggered mode, T = 1000 us" >&2; '
+
+
 def stand_in(tmp_path: Path, body: str) -> Path:
     """An executable shell script standing in for the ECU binary (process handling only)."""
     path = tmp_path / "ecu.sh"
@@ -166,33 +170,40 @@ def test_bad_mode_and_timeout_are_refused(tmp_path):
         EcuProcess("vcan0", log_path=tmp_path / "l", timeout_ms=0)
 
 
-def test_exit_at_start_reports_code_and_output(tmp_path, monkeypatch):
-    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: 0)
+def test_exit_at_start_reports_code_and_output(tmp_path):
     binary = stand_in(tmp_path, 'echo "suspension-ecu: interface $2 missing" >&2; exit 3')
     with pytest.raises(EcuProcessError, match=r"(?s)exit code 3.*interface vcan9 missing"):
         EcuProcess("vcan9", log_path=tmp_path / "ecu.log", binary=binary).start()
 
 
-def test_clean_and_unclean_stops(tmp_path, monkeypatch):
-    counts = iter([0, 0, 1])  # the stand-in "opens its socket" on the third look
-    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: next(counts, 1))
-    clean = stand_in(tmp_path, "trap 'exit 0' TERM; while :; do sleep 0.01; done")
+def test_clean_and_unclean_stops(tmp_path):
+    clean = stand_in(tmp_path, BANNER + "trap 'exit 0' TERM; while :; do sleep 0.01; done")
     ecu = EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=clean, timeout_ms=50)
     with ecu:
         assert ecu.running()
         assert ecu.argv[1:] == ["--iface", "vcan0", "--mode", "triggered", "--timeout-ms", "50"]
     assert ecu.returncode == 0
-    counts = iter([0, 1])
-    unclean = stand_in(tmp_path, "trap 'exit 4' TERM; while :; do sleep 0.01; done")
+    unclean = stand_in(tmp_path, BANNER + "trap 'exit 4' TERM; while :; do sleep 0.01; done")
     with pytest.raises(EcuProcessError, match="did not exit cleanly"):
         with EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=unclean):
             pass
 
 
-def test_death_during_the_run_is_reported(tmp_path, monkeypatch):
-    counts = iter([0, 1])
-    monkeypatch.setattr(ecu_process, "can_receivers", lambda iface: next(counts, 1))
-    short = stand_in(tmp_path, "sleep 0.2; exit 0")
+def test_death_during_the_run_is_reported(tmp_path):
+    short = stand_in(tmp_path, BANNER + "sleep 0.2; exit 0")
     with pytest.raises(EcuProcessError, match="died while the bench was running"):
         with EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=short):
             time.sleep(0.5)
+
+
+def test_no_banner_means_no_socket_and_is_reported(tmp_path, monkeypatch):
+    monkeypatch.setattr(ecu_process, "READY_TIMEOUT_S", 0.3)
+    mute = stand_in(tmp_path, "trap 'exit 0' TERM; while :; do sleep 0.01; done")
+    ecu = EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=mute)
+    with pytest.raises(EcuProcessError, match="did not open a CAN socket on vcan0"):
+        ecu.start()
+    assert not ecu.running()
+    # a banner for another interface is not this ECU's
+    other = stand_in(tmp_path, 'echo "suspension-ecu: vcan1, triggered mode" >&2; sleep 5')
+    with pytest.raises(EcuProcessError, match="no banner 'suspension-ecu: vcan0, "):
+        EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=other).start()
