@@ -16,6 +16,7 @@ from codegen.inputs.protocol import DEFAULT_DBC
 from codegen.output import emit
 from codegen.output.summary import design_json, robustness_json, robustness_table, summary, table
 from codegen.pipeline import CONTROLLERS, InputError, run
+from codegen.synthesis import design_cache
 from codegen.verify import golden
 
 REPO = Path(__file__).resolve().parent.parent
@@ -63,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: design failed: {exc}", file=sys.stderr)
         return 3
     doc = summary(result)
+    design_cache.save(args.build_dir, result.vehicle.path, result.design)
     write_json(args.build_dir / "design.json", design_json(result))
     write_json(args.build_dir / "summary.json", doc)
     robust = robustness_json(result)
