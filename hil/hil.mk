@@ -25,10 +25,11 @@ endif
 	$(PY) -m hil run --scenario $(SCENARIO) --controller $(CONTROLLER) --vehicle $(VEHICLE) \
 		--bus $(HIL_BUS)
 
-# Host-side bench tests here, then every @pytest.mark.bus test in ONE bus session (VM here).
+# Every @pytest.mark.bus test in ONE bus session (VM here), then the host-side bench tests, which
+# include the cantools command line on the logs the bus session left (HIL_BUS_LOGS=1: required).
 test-hil: $(VENV_STAMP) firmware design-json
-	$(PY) -m pytest -q $(PYTEST_XDIST) -m "not bus" tests/hil
 	$(PY) -m hil.can.interface -- $(PY) -m pytest -q -m bus tests/hil
+	HIL_BUS_LOGS=1 $(PY) -m pytest -q $(PYTEST_XDIST) -m "not bus" tests/hil
 
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json

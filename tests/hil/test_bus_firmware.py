@@ -8,14 +8,13 @@ firmware's tables were generated from.
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from cantools.logreader import Parser
 
-from codegen.inputs.protocol import DEFAULT_DBC, load_database
+from codegen.inputs.protocol import load_database
 from hil.can.e2e import frame_crc
 from hil.can.link import firmware_link
 from hil.sim import scenarios
@@ -65,7 +64,6 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
     with np.load(out / "trace.npz") as trace:
         assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
-    decoded = subprocess.run(["cantools", "decode", str(DEFAULT_DBC)], stdin=log.open(),
-                             capture_output=True, text=True, check=True).stdout
-    assert decoded.count("ForceCmd(") == n and decoded.count("EcuStatus(") == n_status
+    # The cantools command line reads it too: tests/hil/test_bus_logs.py, on the host (its start-up
+    # alone takes over a minute in the emulated VM).
 
