@@ -15,4 +15,4 @@ report-check: $(VENV_STAMP)
 	$(PY) -m report --check --vehicle $(VEHICLE)
 
 test-report: $(VENV_STAMP) design-json
-	$(PY) -m pytest -q tests/report
+	$(PY) -m pytest -q $(PYTEST_XDIST) $(if $(PYTEST_XDIST),--dist loadfile) tests/report

@@ -368,7 +368,9 @@ class Box:
         samples gives a stable sampled loop (the cars still stable at n are tried at n + 1
         together)."""
         margin = dict.fromkeys(cars, DELAY_SCAN_MAX)
-        alive = list(cars)
+        # A controller without states or gain (passive) commands 0 whatever it reads: the loop's
+        # poles are the car's and the delay line's zeros, so no delay changes them.
+        alive = [] if dc.nx == 0 and not np.any(dc.D) else list(cars)
         for n in range(1, DELAY_SCAN_MAX + 1):
             if not alive:
                 break
