@@ -21,6 +21,7 @@ DEFL_M, ACC_M_S2 = 0.02, 3.0  # a steady reading the controller answers with a c
 RAMP_PERIODS = 20             # ECU_FAILSAFE_RAMP_US / T
 RECOVERY_PERIODS = 50         # SUP_RECOVERY_MIN_PERIODS
 SILENCE_TIMEOUT_MS = 400  # well above the bench's own pauses in a busy emulated VM
+BACKLOG_TIMEOUT_S = 30.0  # reading a silence's queued frames (about 800) in the slowest VM
 FAULT_BITS = {"sensor_timeout": 0x01, "crc_errors": 0x02, "sequence_errors": 0x04,
               "signal_out_of_range": 0x08, "repeated_frames": 0x20}
 # Loop overruns (bit 4) are the ECU's own timing: a step longer than T, which an emulated CPU
@@ -50,8 +51,8 @@ class Driver:
         if status is not None and (not self.statuses or self.statuses[-1][1] is not status):
             self.statuses.append((len(self.forces), status))
 
-    def send(self, payload: bytes, echo: int) -> None:
-        _, reply = self.link.exchange(payload, echo=echo, timeout_s=2.0)
+    def send(self, payload: bytes, echo: int, timeout_s: float = 2.0) -> None:
+        _, reply = self.link.exchange(payload, echo=echo, timeout_s=timeout_s)
         assert reply is not None, "the ECU answers every sensor frame, good or bad"
         self.forces.append(reply.force_raw)
         self._note_status()
@@ -60,9 +61,9 @@ class Driver:
         echo = self.link.sender.counter
         return self.link.sender.protect(self.link.encode_sensor(defl, acc, strict=strict)), echo
 
-    def good(self, n: int) -> None:
+    def good(self, n: int, timeout_s: float = 2.0) -> None:
         for _ in range(n):
-            self.send(*self.next_frame())
+            self.send(*self.next_frame(), timeout_s)
 
     def align(self, frames_to_come: int) -> None:
         """Good frames until the ``frames_to_come``-th next frame ends a 10-frame status block."""
@@ -156,7 +157,10 @@ def test_fault_failsafe_ramp_and_recovery(fault, can_iface, ecu_binary, tmp_path
         d.settle()
         trip = len(d.forces) - 1 if fault != "silence" else len(d.forces)  # first ramped answer
         failsafe = d.statuses[-1][1]
-        d.good(RECOVERY_PERIODS + 30)
+        # After a silence the ECU's own periods (one ForceCmd per T) are still queued in front of
+        # the answer to the first frame back: a slow VM reads them slower than the ECU wrote them.
+        d.good(1, BACKLOG_TIMEOUT_S if fault == "silence" else 2.0)
+        d.good(RECOVERY_PERIODS + 29)
         forces = d.forces
 
     assert failsafe.mode == "FAILSAFE", failsafe
