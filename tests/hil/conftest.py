@@ -117,3 +117,14 @@ def ecu_binary():
     if not (path.is_file() and os.access(path, os.X_OK)):
         _bus_unavailable(f"firmware binary {path} is missing; `make firmware`")
     return path
+
+
+def pytest_collection_modifyitems(config, items):
+    """The VM's bus session collects only ``test_bus_*.py`` (hil/hil.mk: every other file's imports
+    cost minutes there) and the host session deselects ``bus``: a bus test elsewhere would run in
+    neither, so it is an error."""
+    stray = [item.nodeid for item in items if item.get_closest_marker("bus")
+             and not item.path.name.startswith("test_bus_")]
+    if stray:
+        raise pytest.UsageError("bus tests outside tests/hil/test_bus_*.py run in no session: "
+                                + ", ".join(stray))
