@@ -16,7 +16,7 @@ BUILD   := $(CURDIR)/build
 VEHICLE ?= codegen/vehicles/paper.toml
 VENV_STAMP := $(VENV)/.installed
 
-.PHONY: help system-deps venv demo demo-run test test-stages test-host-lane test-layout lint clean
+.PHONY: help system-deps venv demo demo-run test test-layout lint clean
 # Keep intermediate objects: the pattern-rule chains would otherwise delete them after each build.
 .SECONDARY:
 
@@ -58,13 +58,8 @@ include report/report.mk
 # `make demo` and each part of `make test` record their wall time and commit in
 # build/bench/times/<target>.json (bench/timed.py); `make bench` merges them, re-running nothing.
 TIMED      = $(PY) -m bench.timed --dir $(BUILD)/bench/times --name
-# `make test` in three stages. The VM's bus session keeps about one core busy for minutes, so the
-# host suites run beside it at the lowest priority (nice 19: they take only the CPU the emulator
-# leaves, and the bus tests keep the timing of a quiet machine). The check of the bus logs reads
-# what the bus session wrote, so it comes last.
-TEST_FIRST := lint test-layout regen-check
-TEST_HOST  := report-check test-codegen test-firmware fuzz-smoke cross-test test-hil-host \
-              test-report
+TEST_PARTS := lint test-layout regen-check report-check test-codegen test-firmware fuzz-smoke \
+              cross-test test-hil test-report
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 # regen writes design.json too; naming design-json here as well made make, which does not know
@@ -78,17 +73,8 @@ lint: $(VENV_STAMP) lint-c
 	$(VENV)/bin/ruff check codegen hil bench report tests
 
 test: system-deps $(VENV_STAMP)
-	@$(TIMED) test -- $(MAKE) --no-print-directory test-stages
+	@$(TIMED) test -- $(MAKE) --no-print-directory $(TEST_PARTS:%=timed-%)
 	@echo "make test: all suites passed"
-
-# firmware and design-json first: the two lanes of the middle stage both use them.
-test-stages: $(VENV_STAMP)
-	@$(MAKE) --no-print-directory $(TEST_FIRST:%=timed-%) firmware design-json
-	@$(MAKE) --no-print-directory -j2 timed-test-hil-bus test-host-lane
-	@$(MAKE) --no-print-directory timed-test-hil-logs
-# -j1: one host part at a time, also once the bus session has handed back its job slot.
-test-host-lane: $(VENV_STAMP)
-	@nice -n 19 $(MAKE) --no-print-directory -j1 $(TEST_HOST:%=timed-%)
 
 # One part of `make test` in its own make, timed.
 timed-%: $(VENV_STAMP)

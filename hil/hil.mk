@@ -9,7 +9,7 @@ HIL_BUS    ?= auto
 HIL_GEN_VEHICLE_SHA = sed -n 's/^ \* vehicle .* sha256 \([0-9a-f]*\)$$/\1/p' \
 	$(FW_GEN_DIR)/controller_tables.h
 
-.PHONY: hil test-hil test-hil-bus test-hil-host test-hil-logs bench-hil robust
+.PHONY: hil test-hil bench-hil robust
 
 # make hil SCENARIO=name [VEHICLE=file] [CONTROLLER=firmware|float|c2|lqg|passive|fixed]
 hil: $(VENV_STAMP)
@@ -25,21 +25,16 @@ endif
 	$(PY) -m hil run --scenario $(SCENARIO) --controller $(CONTROLLER) --vehicle $(VEHICLE) \
 		--bus $(HIL_BUS)
 
-# Every @pytest.mark.bus test in ONE bus session (VM here), the host-side bench tests, and then the
-# cantools command line on the logs the bus session left (HIL_BUS_LOGS=1: a missing log fails).
+# Every @pytest.mark.bus test in ONE bus session (VM here), then the host-side bench tests, which
+# include the cantools command line on the logs the bus session left (HIL_BUS_LOGS=1: required).
 # The bus session collects only the test_bus_* files, without the hypothesis plugin: importing the
 # other files cost about 100 s in the emulated VM (tests/hil/conftest.py rejects a bus test
-# elsewhere). `make test` runs the three parts itself, the host part beside the bus session.
-HIL_BUS_LOG_TESTS := tests/hil/test_bus_logs.py
-test-hil: test-hil-bus test-hil-host
-	$(MAKE) --no-print-directory test-hil-logs
-test-hil-bus: $(VENV_STAMP) firmware design-json
+# elsewhere). Nothing runs beside the VM: host suites at nice 19 beside it made its tests 2.2 times
+# slower (docs/bench.md).
+test-hil: $(VENV_STAMP) firmware design-json
 	$(PY) -m hil.can.interface -- $(PY) -m pytest -q -p no:hypothesispytest -m bus \
-		$(filter-out $(HIL_BUS_LOG_TESTS),$(wildcard tests/hil/test_bus_*.py))
-test-hil-host: $(VENV_STAMP) design-json
-	$(PY) -m pytest -q $(PYTEST_XDIST) -m "not bus" --ignore=$(HIL_BUS_LOG_TESTS) tests/hil
-test-hil-logs: $(VENV_STAMP)
-	HIL_BUS_LOGS=1 $(PY) -m pytest -q $(HIL_BUS_LOG_TESTS)
+		$(wildcard tests/hil/test_bus_*.py)
+	HIL_BUS_LOGS=1 $(PY) -m pytest -q $(PYTEST_XDIST) -m "not bus" tests/hil
 
 bench-hil: $(VENV_STAMP) firmware
 	$(PY) -m hil.can.interface -- $(PY) -m bench.bus --vehicle $(VEHICLE) --out $(BUILD)/bench/hil.json

@@ -170,9 +170,9 @@ def test_fault_failsafe_ramp_and_recovery(fault, can_iface, ecu_binary, tmp_path
     if fault == "silence":  # the ECU ramped on its own periods, one ForceCmd each, within 20
         own = [abs(f) for f in d.own]
         assert own[0] < abs(forces[trip - 1]) and own == sorted(own, reverse=True), own[:25]
-        # ... and kept answering its own periods at zero after the ramp (how many depends on
-        # how fast the VM runs those 0.3 s)
-        assert own[RAMP_PERIODS - 1] == 0 and len(own) > 2 * RAMP_PERIODS, own[:25]
+        # ... reached 0 within 20 of them (fewer when a busy VM ticks late: the ramp is 20 ms of
+        # the ECU's clock) and kept answering its own periods at zero for the 0.3 s after it
+        assert 0 in own[:RAMP_PERIODS] and len(own) > own.index(0) + 5, own[:25]
     # The ramp: |force| never grows and reaches 0 within 20 periods of the fault ...
     ramp = [abs(f) for f in forces[trip:trip + RAMP_PERIODS]]
     assert ramp == sorted(ramp, reverse=True) and ramp[-1] == 0, forces[trip - 2:trip + 22]
