@@ -10,12 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
-from cantools.logreader import Parser
 
-from codegen.inputs.protocol import load_database
-from hil.can.e2e import frame_crc
 from hil.can.link import firmware_link
 from hil.sim import scenarios
 from hil.sim.run import run_scenario
@@ -55,15 +51,6 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     assert result["rms"]["force"] > 10.0  # the controller acts: not a passive run by accident
     assert result["reference"]["rel_err"] <= REL_ERR_LIMIT, result["reference"]
 
-    # The log has every frame, in candump format, and cantools reads it back.
-    db = load_database()
-    parsed = [frame for _, frame in Parser(log.open()).iterlines() if frame is not None]
-    assert len(parsed) == 2 * n + n_status
-    forces = [f for f in parsed if f.frame_id == 0x200]
-    assert len(forces) == n and all(f.data[0] == frame_crc(0x200, f.data) for f in forces)
-    logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
-    with np.load(out / "trace.npz") as trace:
-        assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
-    # The cantools command line reads it too: tests/hil/test_bus_logs.py, on the host (its start-up
-    # alone takes over a minute in the emulated VM).
-
+    # The log (every frame, candump format) is read back by cantools, library and command line,
+    # on the host: tests/hil/test_bus_logs.py (in the emulated VM that took about 10 s a log, and
+    # the command line's start-up alone over a minute).

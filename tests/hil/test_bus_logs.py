@@ -1,7 +1,8 @@
 """The candump logs the lock-step bus runs leave (build/hil/tests/<scenario>/bus.log, written by
-tests/hil/test_bus_firmware.py) open in the cantools command line, on the host where an engineer
-reads them. `make test-hil` runs this after its bus session with HIL_BUS_LOGS=1, where a missing
-log is a failure; elsewhere it is skipped when the bus tests have not run."""
+tests/hil/test_bus_firmware.py) hold every frame, open in cantools (library and command line) on
+the host where an engineer reads them, and carry the forces the run recorded (its trace.npz).
+`make test-hil` runs this after its bus session with HIL_BUS_LOGS=1, where a missing log is a
+failure; elsewhere it is skipped when the bus tests have not run."""
 
 from __future__ import annotations
 
@@ -10,26 +11,51 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from cantools.logreader import Parser
 
-from codegen.inputs.protocol import DEFAULT_DBC
+from codegen.inputs.protocol import DEFAULT_DBC, load_database
+from hil.can.e2e import frame_crc
 
 RESULTS = Path(__file__).resolve().parents[2] / "build" / "hil" / "tests"
 FRAMES = 5000   # 5 s at 1 kHz: test_bus_firmware's runs
+STATUSES = (FRAMES - 1) // 10  # EcuStatus after every 10th answer but the last
+SCENARIOS = ["class-b-30", "bump"]
 
 
-@pytest.mark.parametrize("name", ["class-b-30", "bump"])
-def test_cantools_command_line_decodes_every_frame_of_the_bus_log(name):
+def bus_log(name: str) -> Path:
+    """The log of test_bus_firmware's run of ``name``: a failure when missing under HIL_BUS_LOGS=1,
+    else a skip."""
     log = RESULTS / name / "bus.log"
     if not log.is_file():
         message = f"{log} is missing: the bus tests (make test-hil) write it"
         if os.environ.get("HIL_BUS_LOGS") == "1":
             pytest.fail(message)
         pytest.skip(message)
+    return log
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_cantools_reads_every_frame_and_the_forces_are_the_runs(name):
+    log = bus_log(name)
+    db = load_database()
+    parsed = [frame for _, frame in Parser(log.open()).iterlines() if frame is not None]
+    assert len(parsed) == 2 * FRAMES + STATUSES
+    forces = [f for f in parsed if f.frame_id == 0x200]
+    assert len(forces) == FRAMES and all(f.data[0] == frame_crc(0x200, f.data) for f in forces)
+    logged = [db.decode_message(0x200, f.data)["Force"] for f in forces]
+    with np.load(log.parent / "trace.npz") as trace:
+        assert logged == pytest.approx(list(trace["force"]), abs=1e-9)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_cantools_command_line_decodes_every_frame_of_the_bus_log(name):
+    log = bus_log(name)
     lines = log.read_text().splitlines()
     forces = sum(" 200#" in line for line in lines)
     statuses = sum(" 300#" in line for line in lines)
-    assert forces == FRAMES and statuses == (FRAMES - 1) // 10
+    assert forces == FRAMES and statuses == STATUSES
     decoded = subprocess.run([sys.executable, "-m", "cantools", "decode", str(DEFAULT_DBC)],
                              stdin=log.open(),
                              capture_output=True, text=True, check=True).stdout
