@@ -1,9 +1,11 @@
 """Lock-step bench runs through the real firmware over SocketCAN (in the VM under `make test-hil`).
 
 Acceptance: at least 5 s simulated on class-b-30 and on bump; constraints met, nothing lost, no E2E
-error, the ECU ACTIVE without faults, and the RMS body acceleration within 1 % of the float design
-run on the same road and noise. The design is the real one (build/codegen/design.json), the one the
-firmware's tables were generated from.
+error, the ECU ACTIVE without faults. The float design's run on the same road and noise, which
+needs no bus, is made on the host afterwards, as `python -m hil` does after a VM run:
+tests/hil/test_bus_logs.py checks the RMS body acceleration against it (within 1 %) and reads the
+bus log back. The design is the real one (build/codegen/design.json), the one the firmware's
+tables were generated from.
 """
 
 from __future__ import annotations
@@ -17,21 +19,20 @@ from hil.sim import scenarios
 from hil.sim.run import run_scenario
 
 DURATION_S = 5.0
-REL_ERR_LIMIT = 0.01
 # Kept after the run (not a temporary directory) so that the metrics the tests checked can be read.
 RESULTS = Path(__file__).resolve().parents[2] / "build" / "hil" / "tests"
 
 
 @pytest.mark.bus
 @pytest.mark.parametrize("name", ["class-b-30", "bump"])
-def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface, ecu_binary):
+def test_lockstep_run_through_the_firmware(name, vehicle, can_iface, ecu_binary):
     scenario = scenarios.build(name, vehicle)
     out = RESULTS / name
     out.mkdir(parents=True, exist_ok=True)
     log = out / "bus.log"
     with firmware_link(can_iface, log_path=log, period_s=vehicle.dt, binary=ecu_binary) as link:
         result = run_scenario(scenario, link, vehicle, out_dir=out, duration=DURATION_S,
-                              seed=1, reference=real_design.link("float"), plots=False)
+                              seed=1, plots=False)
     n = round(DURATION_S / vehicle.dt)
     assert result["duration_s"] == pytest.approx(DURATION_S)
     frames = result["frames"]
@@ -49,8 +50,4 @@ def test_lockstep_run_through_the_firmware(name, vehicle, real_design, can_iface
     verdicts = {k: v for k, v in result["constraints"].items() if k.endswith("_ok")}
     assert len(verdicts) == 3 and all(verdicts.values()), result["constraints"]
     assert result["rms"]["force"] > 10.0  # the controller acts: not a passive run by accident
-    assert result["reference"]["rel_err"] <= REL_ERR_LIMIT, result["reference"]
 
-    # The log (every frame, candump format) is read back by cantools, library and command line,
-    # on the host: tests/hil/test_bus_logs.py (in the emulated VM that took about 10 s a log, and
-    # the command line's start-up alone over a minute).
