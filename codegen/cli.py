@@ -48,6 +48,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--golden", type=Path, metavar="DIR",
                    help="also write the golden vectors (one CSV per sequence) into DIR")
     p.add_argument("--quiet", action="store_true", help="print only errors and stale files")
+    p.add_argument("--fresh", action="store_true",
+                   help="design again even when the result of the same inputs is kept in "
+                        "BUILD_DIR/design-cache")
     return p
 
 
@@ -55,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     say = None if args.quiet else print
     try:
-        result = run(args.vehicle, args.dbc, args.controller, progress=say)
+        kept = None if args.fresh else design_cache.load(args.build_dir, args.vehicle, args.dbc,
+                                                         args.controller)
+        result = kept or run(args.vehicle, args.dbc, args.controller, progress=say)
         files = emit.render(result)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -63,8 +68,12 @@ def main(argv: list[str] | None = None) -> int:
     except (QuantizationError, ValueError, ArithmeticError) as exc:
         print(f"error: design failed: {exc}", file=sys.stderr)
         return 3
+    if kept is None:
+        design_cache.save(args.build_dir, args.vehicle, args.dbc, args.controller, result)
+    elif say:
+        print(f"design: {args.vehicle}: the result of these inputs is kept in "
+              f"{args.build_dir / design_cache.FOLDER} (--fresh designs again)")
     doc = summary(result)
-    design_cache.save(args.build_dir, result.vehicle.path, result.design)
     write_json(args.build_dir / "design.json", design_json(result))
     write_json(args.build_dir / "summary.json", doc)
     robust = robustness_json(result)

@@ -6,27 +6,25 @@ from pathlib import Path
 
 import pytest
 
-from codegen.inputs.vehicle import load_vehicle
-
 REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="session")
-def paper_design():
-    """design_all on the paper vehicle (the slow part, ~1 min), shared by every test; taken from
-    the design `make regen-check` just kept in build/codegen when its key (vehicle file, codegen
-    sources, library versions: codegen.synthesis.design_cache) matches."""
+def paper_result():
+    """The whole back end on the paper vehicle (the slow part, ~1 min of both cores), shared by
+    every test: the result `make regen-check` has just kept in build/codegen when its key (vehicle
+    file, DBC, codegen sources, library versions: codegen.synthesis.design_cache) matches, else
+    run here."""
+    from codegen.inputs.protocol import DEFAULT_DBC
     from codegen.inputs.vehicle import DEFAULT_VEHICLE
+    from codegen.pipeline import run
     from codegen.synthesis import design_cache
-    from codegen.synthesis.design import design_all
 
-    kept = design_cache.load(REPO / "build" / "codegen", DEFAULT_VEHICLE)
-    return kept if kept is not None else design_all(load_vehicle(), lambda _msg: None)
+    kept = design_cache.load(REPO / "build" / "codegen", DEFAULT_VEHICLE, DEFAULT_DBC, "c1")
+    return kept if kept is not None else run(progress=None)
 
 
 @pytest.fixture(scope="session")
-def paper_result(paper_design):
-    """The whole back end on the paper vehicle, reusing the session's design."""
-    from codegen.pipeline import run
-
-    return run(progress=None, design_all=lambda _vehicle, _say: paper_design)
+def paper_design(paper_result):
+    """design_all's result on the paper vehicle (that of :func:`paper_result`)."""
+    return paper_result.design
