@@ -60,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         kept = None if args.fresh else design_cache.load(args.build_dir, args.vehicle, args.dbc,
                                                          args.controller)
-        result = kept or run(args.vehicle, args.dbc, args.controller, progress=say)
+        result = kept if kept is not None else run(args.vehicle, args.dbc, args.controller,
+                                                    progress=say)
         files = emit.render(result)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -296,18 +296,14 @@ def plant_response(dp: DiscretePlant, freqs_rad_s: np.ndarray) -> np.ndarray:
     ``freqs_rad_s``: (points,) for one or a stacked plant, or (cars, points) for a stacked plant.
     Returns (cars, points, ny) for a stacked plant, (points, ny) for one.
     """
-    single = dp.A.ndim == 2
-    a = dp.A[None] if single else dp.A
-    cars, n = a.shape[0], a.shape[-1]
+    if dp.A.ndim == 2:
+        return plant_response(stack_plants([dp]), freqs_rad_s)[0]
+    cars, n = dp.A.shape[0], dp.A.shape[-1]
     w = np.broadcast_to(np.asarray(freqs_rad_s, float), (cars, np.shape(freqs_rad_s)[-1]))
     z = np.exp(1j * w * dp.dt)                                     # (cars, points)
-    lhs = z[..., None, None] * np.eye(n) - a[:, None]
-    rhs = np.broadcast_to((dp.Bu[None] if single else dp.Bu)[:, None], (*z.shape, n, 1))
-    x = np.linalg.solve(lhs, rhs)
-    cy = (dp.Cy[None] if single else dp.Cy)[:, None]
-    dyu = (dp.Dyu[None] if single else dp.Dyu)[:, None]
-    p = (cy @ x)[..., 0] + dyu[..., 0] / z[..., None]
-    return p[0] if single else p
+    lhs = z[..., None, None] * np.eye(n) - dp.A[:, None]
+    x = np.linalg.solve(lhs, np.broadcast_to(dp.Bu[:, None], (*z.shape, n, 1)))
+    return (dp.Cy[:, None] @ x)[..., 0] + dp.Dyu[:, None, :, 0] / z[..., None]
 
 
 def _controller_response(dc: DiscreteController, freqs_rad_s: np.ndarray

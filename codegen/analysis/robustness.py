@@ -332,8 +332,7 @@ class Box:
             return {}
 
         def radii(stacked: dz.DiscretePlant) -> np.ndarray:
-            return np.atleast_1d(dz.spectral_radius(dz.discrete_closed_loop(
-                dz.take_plants(stacked, index), dc)))
+            return dz.spectral_radius(dz.discrete_closed_loop(dz.take_plants(stacked, index), dc))
 
         base = radii(self.stacked[0])
         delayed = np.array([radii(s) for s in self.stacked[1:]]).reshape(-1, len(index))
@@ -380,7 +379,7 @@ class Box:
                 plants = dz.stack_plants([dz.with_sample_delay(
                     self.cars[i].zoh, int(self.cars[i].vehicle.actuator.delay_samples) + n)
                     for i in alive])
-            radii = np.atleast_1d(dz.spectral_radius(dz.discrete_closed_loop(plants, dc)))
+            radii = dz.spectral_radius(dz.discrete_closed_loop(plants, dc))
             for i, r in zip(list(alive), radii, strict=True):
                 if not r < 1.0:
                     margin[i] = n - 1
