@@ -26,6 +26,7 @@ with ``delta = (counter - last_valid_counter) mod 15``::
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass
 
 COUNTER_MODULUS = 15
@@ -73,12 +74,17 @@ def _check_frame_args(can_id: int, data: bytes | bytearray) -> None:
         raise ValueError(f"frame {can_id:#05x}: E2E frames have {FRAME_LEN} bytes, got {len(data)}")
 
 
+@functools.cache
+def _id_crc(can_id: int) -> int:
+    """The chain's CRC over the id's two bytes (low, then high): the same for every frame."""
+    crc = crc8_j1850(bytes((can_id & 0xFF,)), CRC8_XOR_VALUE, first_call=False)
+    return crc8_j1850(bytes((can_id >> 8,)), crc, first_call=False)
+
+
 def frame_crc(can_id: int, data: bytes | bytearray) -> int:
     """The Profile 1 CRC of an 8-byte frame (the module's chain; byte 0 is not read)."""
     _check_frame_args(can_id, data)
-    crc = crc8_j1850(bytes((can_id & 0xFF,)), CRC8_XOR_VALUE, first_call=False)
-    crc = crc8_j1850(bytes((can_id >> 8,)), crc, first_call=False)
-    return crc8_j1850(bytes(data[1:]), crc, first_call=False) ^ CRC8_XOR_VALUE
+    return crc8_j1850(data[1:], _id_crc(can_id), first_call=False) ^ CRC8_XOR_VALUE
 
 
 def counter_of(data: bytes | bytearray) -> int:

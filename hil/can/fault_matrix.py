@@ -31,7 +31,7 @@ from codegen.inputs.vehicle import Vehicle
 from hil.can.ecu_process import DEFAULT_BINARY, EcuProcess
 from hil.can.faults import KINDS, Delivered, FaultKind, Frame, Injector, Record, judge
 from hil.can.interface import BusError
-from hil.can.link import LOCKSTEP_ECU_TIMEOUT_MS, DeferredLog, FirmwareLink, open_bus
+from hil.can.link import LOCKSTEP_ECU_TIMEOUT_MS, FirmwareLink, open_bus
 from hil.sim import scenarios
 from hil.sim.plant import QuarterCar
 from hil.sim.sensors import SensorSet
@@ -74,7 +74,7 @@ class _Bench:
         self.iface, self.binary, self.ecu_log = iface, binary, ecu_log
         self.watchdog_ms = watchdog_ms
         db = load_database()
-        self.link = FirmwareLink(open_bus(iface, db), iface, DeferredLog(can.Logger(str(log_path))),
+        self.link = FirmwareLink(open_bus(iface, db), iface, can.Logger(str(log_path)),
                                  db=db)
         # Another node: sends only, receives nothing (a filter no frame matches).
         self.second = can.Bus(interface="socketcan", channel=iface, receive_own_messages=False,
@@ -113,7 +113,7 @@ class _Bench:
             (self.link.bus if frame.node == "bench" else self.second).send(msg)
         except can.CanError as exc:
             raise BusError(f"{self.iface}: sending {frame.can_id:#x} failed: {exc}") from exc
-        self.link.log_writer.on_message_received(msg)
+        self.link.log_message(msg)
         return msg.timestamp
 
     def answers(self, expected: int, timeout_s: float,

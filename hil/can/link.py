@@ -16,12 +16,20 @@ Two ways to run a step:
 
 A sensor frame without an acceptable answer in ``timeout_s`` is ``lost``; the actuator then holds
 the last accepted force (ZOH, as the model does). Every frame sent or received is written to a
-python-can log (``.log``: candump format, readable by ``candump``/``canplayer`` and cantools).
+python-can log (``.log``: candump format, readable by ``candump``/``canplayer`` and cantools) when
+the link closes.
+
+python-can opens the bus (kernel filters, receive timestamps) and writes the log. On a SocketCAN
+bus the per-frame path then reads and writes python-can's socket itself, the same ``can_frame``
+bytes python-can would: in the VM python-can's ``send`` and ``recv`` (a ``Message`` per frame, two
+logging calls, a second ``select``) took half of each bench step. Any other python-can bus (the
+tests' virtual bus) goes through ``send``/``recv``.
 """
 
 from __future__ import annotations
 
 import math
+import select
 import socket
 import statistics
 import time
@@ -32,6 +40,12 @@ from pathlib import Path
 
 import can
 import cantools
+from can.interfaces.socketcan.constants import CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG
+from can.interfaces.socketcan.socketcan import (
+    CAN_FRAME_HEADER_STRUCT,
+    RECEIVED_ANCILLARY_BUFFER_SIZE,
+    RECEIVED_TIMESTAMP_STRUCT,
+)
 
 from codegen.inputs.protocol import (
     FORCE_FRAME,
@@ -49,6 +63,7 @@ from hil.can.interface import BusError, can_interfaces
 LOCKSTEP_ECU_TIMEOUT_MS = 10_000
 RX_BUFFER_BYTES = 16 << 20  # ~10 s of ForceCmd and EcuStatus at about 1.5 kB of buffer each
 SO_RCVBUFFORCE = 33  # Linux (asm-generic/socket.h); Python's socket module does not name it
+CANFD_MTU = 72  # the largest frame a SocketCAN socket may hand over (struct canfd_frame)
 
 
 @dataclass(frozen=True)
@@ -119,6 +134,14 @@ class FirmwareLink:
         self._force, self._echo, self._force_counter = (
             force.field(n) for n in ("Force", "SensorCounterEcho", "ForceCounter"))
         self.bus, self.iface, self.log_writer = bus, iface, log_writer
+        self._sensor_id = self.sensor_msg.frame_id
+        self._force_id, self._status_id = self.force_msg.frame_id, self.status_msg.frame_id
+        sock = getattr(bus, "socket", None)
+        self._sock = sock if isinstance(sock, socket.socket) else None
+        self._sensor_header = CAN_FRAME_HEADER_STRUCT.pack(self._sensor_id, 8, 0, 8)
+        # every frame sent and received, in order, for the log: (time, id, data, received) or a
+        # python-can Message (frames other than the two data frames); written on close
+        self._log: list[tuple[float, int, bytes, bool] | can.Message] = []
         self.realtime, self.period_s, self.timeout_s = realtime, period_s, timeout_s
         self.sender = E2ESender(self.sensor_msg.frame_id)
         self.force_rx = E2EReceiver(self.force_msg.frame_id)
@@ -155,25 +178,65 @@ class FirmwareLink:
     def send_payload(self, payload: bytes) -> float:
         """Send 8 bytes as SensorFrame exactly as given; log it; return the wall-clock send time."""
         stamp = time.time()
-        msg = can.Message(arbitration_id=self.sensor_msg.frame_id, data=payload,
-                          is_extended_id=False, timestamp=stamp, channel=self.iface, is_rx=False)
         try:
-            self.bus.send(msg)
-        except can.CanError as exc:
+            if self._sock is not None:
+                self._sock.send(self._sensor_header + payload)
+            else:
+                self.bus.send(can.Message(arbitration_id=self._sensor_id, data=payload,
+                                          is_extended_id=False, timestamp=stamp,
+                                          channel=self.iface, is_rx=False))
+        except (OSError, can.CanError) as exc:
             raise BusError(f"{self.iface}: sending SensorFrame failed: {exc}") from exc
         self.counts["sent"] += 1
-        self.log_writer.on_message_received(msg)
+        self._log.append((stamp, self._sensor_id, payload, False))
         return stamp
 
-    def _take_status(self, msg: can.Message) -> None:
+    def log_message(self, msg: can.Message) -> None:
+        """Add a frame sent some other way (a fault injection) to the log, in its place."""
+        self._log.append(msg)
+
+    def _read(self, timeout_s: float) -> tuple[int, bytes, float] | None:
+        """The next frame the bus receives, logged: (id, data, kernel receive time); None when
+        none came within ``timeout_s``. Error and remote frames come with their flags in the id,
+        so they match no frame of the DBC."""
+        try:
+            if self._sock is None:
+                msg = self.bus.recv(timeout_s)
+                if msg is None:
+                    return None
+                msg.is_rx = True  # python-can flags frames from this host as sent (MSG_DONTROUTE)
+                self._log.append(msg)
+                flagged = msg.is_error_frame or msg.is_remote_frame
+                return (-1 if flagged else msg.arbitration_id), bytes(msg.data), msg.timestamp
+            if not select.select((self._sock,), (), (), timeout_s)[0]:
+                return None
+            frame, ancillary, _, _ = self._sock.recvmsg(CANFD_MTU, RECEIVED_ANCILLARY_BUFFER_SIZE)
+        except (OSError, can.CanError) as exc:
+            raise BusError(f"{self.iface}: receiving failed: {exc}") from exc
+        can_id, length = CAN_FRAME_HEADER_STRUCT.unpack_from(frame)[:2]
+        seconds, nanoseconds = RECEIVED_TIMESTAMP_STRUCT.unpack_from(ancillary[0][2])
+        stamp = seconds + nanoseconds * 1e-9
+        data = frame[8:8 + length]
+        if can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG):
+            remote = bool(can_id & CAN_RTR_FLAG)
+            self._log.append(can.Message(
+                timestamp=stamp, channel=self.iface, arbitration_id=can_id & 0x1FFFFFFF,
+                is_extended_id=bool(can_id & CAN_EFF_FLAG), is_remote_frame=remote,
+                is_error_frame=bool(can_id & CAN_ERR_FLAG), dlc=length,
+                data=None if remote else data, is_rx=True))
+        else:
+            self._log.append((stamp, can_id, data, True))
+        return can_id, data, stamp
+
+    def _take_status(self, data: bytes, stamp: float) -> None:
         self.counts["status_received"] += 1
-        self.last_status_at = msg.timestamp
-        status = self.status_rx.check(msg.data)
+        self.last_status_at = stamp
+        status = self.status_rx.check(data)
         if not status.accepted:
             self.counts["e2e_errors"] += 1
             if status is E2EStatus.WRONG_CRC:
                 return
-        values = self.status_codec.decode_raw(msg.data)
+        values = self.status_codec.decode_raw(data)
         mode_raw = int(values["EcuMode"])
         flags = int(values["FaultFlags"])
         self.last_status = EcuStatusReport(
@@ -189,42 +252,34 @@ class FirmwareLink:
             status=status)
         self.active_tables.append((self.counts["received"] - 1, self.last_status.active_table))
 
-    def _take_force(self, msg: can.Message) -> ForceReply | None:
+    def _take_force(self, data: bytes, stamp: float) -> ForceReply | None:
         self.counts["received"] += 1
-        status = self.force_rx.check(msg.data)
+        status = self.force_rx.check(data)
         if not status.accepted:
             self.counts["e2e_errors"] += 1
             return None
-        word = int.from_bytes(msg.data, "little")
+        word = int.from_bytes(data, "little")
         raw = self._force.raw(word)
         return ForceReply(force_N=raw * self._force.scale, force_raw=raw,
                           echo=self._echo.raw(word), counter=self._force_counter.raw(word),
-                          status=status, timestamp=msg.timestamp)
+                          status=status, timestamp=stamp)
 
     def receive(self, timeout_s: float) -> ForceReply | None:
         """Wait up to ``timeout_s`` for the next acceptable ForceCmd; EcuStatus frames on the way
         are checked and kept (:meth:`ecu_status`). None when nothing acceptable came."""
         deadline = time.monotonic() + timeout_s
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
+        while (remaining := deadline - time.monotonic()) > 0:
+            frame = self._read(remaining)
+            if frame is None:
                 return None
-            try:
-                msg = self.bus.recv(remaining)
-            except can.CanError as exc:
-                raise BusError(f"{self.iface}: receiving failed: {exc}") from exc
-            if msg is None:
-                return None
-            msg.is_rx = True  # python-can flags frames from this host as sent (MSG_DONTROUTE)
-            self.log_writer.on_message_received(msg)
-            if msg.is_error_frame or msg.is_remote_frame:
-                continue
-            if msg.arbitration_id == self.status_msg.frame_id:
-                self._take_status(msg)
-            elif msg.arbitration_id == self.force_msg.frame_id:
-                reply = self._take_force(msg)
+            can_id, data, stamp = frame
+            if can_id == self._status_id:
+                self._take_status(data, stamp)
+            elif can_id == self._force_id:
+                reply = self._take_force(data, stamp)
                 if reply is not None:
                     return reply
+        return None
 
     def exchange(self, payload: bytes, *, timeout_s: float | None = None,
                  echo: int | None = None) -> tuple[float, ForceReply | None]:
@@ -330,33 +385,27 @@ class FirmwareLink:
         return out
 
     def close(self) -> None:
-        """Stop the log writer and release the socket (once; later calls do nothing)."""
+        """Write the log, stop its writer and release the socket (once; later calls do nothing).
+
+        The frames are kept until now: formatting a log line costs as much as a frame's E2E
+        check, and nothing reads the log before the session ends (the link is closed also after
+        an error).
+        """
         if self._closed:
             return
         self._closed = True
-        self.log_writer.stop()
-        self.bus.shutdown()
-
-
-class DeferredLog(can.Listener):
-    """Keeps a session's frames and hands them to ``writer`` when stopped.
-
-    Formatting a log line costs as much as a frame's E2E check, and nothing reads the log before
-    the session ends (the link stops it on close, also after an error).
-    """
-
-    def __init__(self, writer: can.Listener) -> None:
-        self.writer = writer
-        self.frames: list[can.Message] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.frames.append(msg)
-
-    def stop(self) -> None:
-        for msg in self.frames:
-            self.writer.on_message_received(msg)
-        self.frames.clear()
-        self.writer.stop()
+        try:
+            for entry in self._log:
+                self.log_writer.on_message_received(entry if isinstance(entry, can.Message) else
+                                                    can.Message(timestamp=entry[0],
+                                                                arbitration_id=entry[1],
+                                                                data=entry[2], is_rx=entry[3],
+                                                                is_extended_id=False,
+                                                                channel=self.iface))
+            self._log.clear()
+            self.log_writer.stop()
+        finally:
+            self.bus.shutdown()
 
 
 def _hold_seconds_of_frames(bus: can.BusABC) -> None:
@@ -413,7 +462,7 @@ def firmware_link(iface: str, *, log_path: Path, realtime: bool = False,
     except BaseException:
         bus.shutdown()
         raise
-    link = FirmwareLink(bus, iface, DeferredLog(writer), realtime=realtime, period_s=period_s,
+    link = FirmwareLink(bus, iface, writer, realtime=realtime, period_s=period_s,
                         timeout_s=timeout_s, db=db)
     if ecu_timeout_ms is None and not realtime:
         ecu_timeout_ms = LOCKSTEP_ECU_TIMEOUT_MS

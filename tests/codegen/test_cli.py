@@ -18,10 +18,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
-def reuse_design(monkeypatch, paper_design):
-    """The CLI runs the full back end; only the (slow) design is taken from the session."""
-    monkeypatch.setattr("codegen.synthesis.design.design_all", lambda _vehicle, _say: paper_design)
-    monkeypatch.setattr("codegen.synthesis.design.design_c1", lambda _vehicle, _say: paper_design)
+def keep_design(paper_result):
+    """keep(build_dir): the paper car's result put where the CLI with that build directory takes
+    it (its design cache), so these tests run the CLI, not the back end again."""
+    from codegen.inputs.protocol import DEFAULT_DBC
+    from codegen.synthesis import design_cache
+
+    return lambda build_dir: design_cache.save(build_dir, DEFAULT_VEHICLE, DEFAULT_DBC, "c1",
+                                               paper_result)
 
 
 def test_help_documents_every_option():
@@ -71,8 +75,9 @@ def test_missing_dbc_file(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_golden_cli_writes_the_csv_files(tmp_path, reuse_design):
+def test_golden_cli_writes_the_csv_files(tmp_path, keep_design):
     golden = tmp_path / "golden"
+    keep_design(tmp_path / "b")
     assert cli.main(["--reports-only", "--quiet", "--golden", str(golden),
                      "--build-dir", str(tmp_path / "b")]) == 0
     names = sorted(p.name for p in golden.iterdir())
@@ -92,8 +97,9 @@ def test_bad_option_is_a_usage_error():
     assert err.value.code == 2
 
 
-def test_write_then_check_then_stale(tmp_path, capsys, reuse_design):
+def test_write_then_check_then_stale(tmp_path, capsys, keep_design):
     out, build = tmp_path / "generated", tmp_path / "build"
+    keep_design(build)
     args = ["--out", str(out), "--build-dir", str(build), "--quiet"]
     assert cli.main(args) == 0
     assert sorted(p.name for p in out.iterdir()) == ["controller_schedule.c",
@@ -112,8 +118,9 @@ def test_write_then_check_then_stale(tmp_path, capsys, reuse_design):
     assert (build / "design.json").exists()                       # ... but the reports, yes
 
 
-def test_reports_only_and_design_json_schema(tmp_path, reuse_design, paper_result):
+def test_reports_only_and_design_json_schema(tmp_path, keep_design, paper_result):
     out, build = tmp_path / "generated", tmp_path / "build"
+    keep_design(build)
     assert cli.main(["--reports-only", "--quiet", "--out", str(out), "--build-dir",
                      str(build)]) == 0
     assert not out.exists()

@@ -47,16 +47,39 @@ def switches(active: list[int]) -> list[int]:
     return [k for k in range(1, len(active)) if active[k] != active[k - 1]]
 
 
+def state(controller) -> list:
+    """Everything the schedule model carries from one step to the next."""
+    return [(list(c.x), c.u_unsat) for c in controller.controllers] + [
+        (controller.filt, controller.active, controller.incoming, controller.phase,
+         controller.count, controller.dwell)]
+
+
 def aligned_inputs(model) -> tuple[list[tuple[int, int]], int, list[int], list[int]]:
     """The sensor sequence (module docstring), its switch step (≡ 9 mod STATUS_PERIOD) and the
-    model's raw forces and tables after every step of it."""
-    up = switches(model.controller.run(compression(SEARCH_STEPS))[1])
-    assert up, "the compression does not switch the model's tables (estimate or edges changed?)"
-    lead = [(0, 0)] * ((STATUS_PERIOD - 1 - up[0]) % STATUS_PERIOD)
-    inputs = lead + compression(up[0] + 1 + TAIL_STEPS)
-    forces, active = model.controller.run(inputs)
-    assert switches(active)[0] == up[0] + len(lead)  # zero frames are a pure delay
-    return inputs, up[0] + len(lead), forces, active
+    model's raw forces and tables after every step of it.
+
+    The model runs once, up to TAIL_STEPS after its switch: the leading zero frames leave its
+    state as it started (checked), so after them it answers the compression as it did alone.
+    """
+    ctrl = model.controller
+    ctrl.start()
+    forces, active, up = [], [], None
+    for k, (d, a) in enumerate(compression(SEARCH_STEPS)):
+        forces.append(ctrl.step(d, a))
+        active.append(ctrl.active)
+        if up is None and k and active[k] != active[k - 1]:
+            up = k
+        if up is not None and k == up + TAIL_STEPS:
+            break
+    assert up is not None, \
+        "the compression does not switch the model's tables (estimate or edges changed?)"
+    lead = [(0, 0)] * ((STATUS_PERIOD - 1 - up) % STATUS_PERIOD)
+    ctrl.start()
+    start = state(ctrl)
+    lead_forces, lead_active = ctrl.run(lead)
+    assert state(ctrl) == start  # zero frames are a pure delay
+    return (lead + compression(len(forces)), up + len(lead), lead_forces + forces,
+            lead_active + active)
 
 
 @pytest.mark.bus
