@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from codegen.analysis.matrix_exponential import expm
 from codegen.inputs.vehicle import Vehicle
 from codegen.model.observer import ObserverController
 from codegen.model.quarter_car import Plant, bump_profile, road_noise_for_profile
@@ -136,21 +137,17 @@ def simulate_many(loops: list[ClosedLoop], w: np.ndarray, dt: float) -> np.ndarr
     """:func:`simulate` for several loops of the same shape on the same input, stepped together
     (one batched matrix product per step instead of one per loop); returns (loops, N, nz)."""
     n, m = loops[0].B.shape
-    ads, drives, cs, ds = [], [], [], []
-    for loop in loops:
-        # exp([[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt) holds the FOH input matrices (Franklin &
-        # Powell).
-        big = np.zeros((n + 2 * m, n + 2 * m))
-        big[:n, :n], big[:n, n:n + m], big[n:n + m, n + m:] = loop.A, loop.B, np.eye(m) / dt
-        phi = scipy.linalg.expm(big * dt)
-        ad, g1, g2 = phi[:n, :n], phi[:n, n:n + m], phi[:n, n + m:]
-        # ξ_{k+1} = ad ξ_k + b0 w_k + b1 w_{k+1}; the input terms are formed for all k at once
-        ads.append(ad)
-        drives.append(w[:-1] @ (g1 - g2).T + w[1:] @ g2.T)
-        cs.append(loop.C)
-        ds.append(loop.D)
-    ad, c = np.array(ads), np.array(cs)
-    drive = np.array(drives)[..., None]
+    # exp([[A, B, 0], [0, 0, I/dt], [0, 0, 0]] dt) holds the FOH input matrices (Franklin &
+    # Powell), every loop's in one call
+    big = np.zeros((len(loops), n + 2 * m, n + 2 * m))
+    big[:, :n, :n] = [loop.A for loop in loops]
+    big[:, :n, n:n + m] = [loop.B for loop in loops]
+    big[:, n:n + m, n + m:] = np.eye(m) / dt
+    phi = expm(big * dt)
+    ad, g1, g2 = phi[:, :n, :n], phi[:, :n, n:n + m], phi[:, :n, n + m:]
+    # ξ_{k+1} = ad ξ_k + b0 w_k + b1 w_{k+1}; the input terms are formed for all k at once
+    drive = (w[:-1] @ (g1 - g2).transpose(0, 2, 1) + w[1:] @ g2.transpose(0, 2, 1))[..., None]
+    c = np.array([loop.C for loop in loops])
     # Stepped while the input moves; after its last non-zero sample the loop runs free,
     # ξ_{k+j} = ad^j ξ_k, and is propagated FREE_BLOCK samples per product with the stacked
     # powers [C ad; …; C ad^m; ad^m] (a bump is over in a tenth of the run).
@@ -173,7 +170,7 @@ def simulate_many(loops: list[ClosedLoop], w: np.ndarray, dt: float) -> np.ndarr
             out.append(y[:, :m * nz, 0].reshape(len(loops), m, nz))
             x = y[:, m * nz:]
         z = np.concatenate([z, *out], axis=1)[:, :len(w)]
-    return z + w @ np.array(ds).transpose(0, 2, 1)
+    return z + w @ np.array([loop.D for loop in loops]).transpose(0, 2, 1)
 
 
 def bump_peaks(plant: Plant, ctrl: ObserverController, vehicle: Vehicle, height: float,

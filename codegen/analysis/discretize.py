@@ -38,7 +38,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
+
+from codegen.analysis.matrix_exponential import expm
 
 STABILITY_MARGIN_MIN = 1e-6  # a discrete loop with spectral radius above 1 − this is refused
 # What the design searches require of every candidate, in the sampled loop at the firmware rate
@@ -102,7 +103,7 @@ def hold_equivalent(a: np.ndarray, b_tri: np.ndarray, b_zoh: np.ndarray, dt: flo
     m = np.zeros((size, size))
     m[:n, :n], m[:n, n:n + nt], m[:n, n + 2 * nt:] = a, b_tri, b_zoh
     m[n:n + nt, n + nt:n + 2 * nt] = np.eye(nt) / dt
-    e = scipy.linalg.expm(m * dt)
+    e = expm(m * dt)
     phi, gam1 = e[:n, :n], e[:n, n:n + nt]
     gam2, gam_u = e[:n, n + nt:n + 2 * nt], e[:n, n + 2 * nt:]
     # residuals of the integrals' identities: A Γ1 = (Φ − I) B, A Γ2 = Γ1/T − B, A Γu = (Φ − I) Bu
@@ -436,6 +437,8 @@ def rms_per_output(ss: StateSpace) -> np.ndarray:
     similarity (the loop mixes metres and newtons); the normwise backward error of the Lyapunov
     solution is checked.
     """
+    import scipy.linalg  # here, not at the top: the bench imports this module for zoh alone
+
     _, (scale, _perm) = scipy.linalg.matrix_balance(ss.A, permute=False, separate=True)
     a = ss.A * scale[None, :] / scale[:, None]
     b, c, d = ss.B / scale[:, None], ss.C * scale[None, :], ss.D

@@ -65,15 +65,15 @@ static const ctrl_tables_t band0 = {
 #define BAND1_STATE_SHIFTS {29, 28, 19, 21, 19, 16, 16}
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
  *   x0: Q9.22 (LSB 2.38419e-07), |x0| <= 663560143 (1.69 bits below INT32_MAX), row shift 29
- *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 717006715 (1.58 bits below INT32_MAX), row shift 28
+ *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 717006716 (1.58 bits below INT32_MAX), row shift 28
  *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 567738683 (1.92 bits below INT32_MAX), row shift 19
  *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 547527384 (1.97 bits below INT32_MAX), row shift 21
  *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 746437190 (1.52 bits below INT32_MAX), row shift 19
  *   x5: Q-5.36 (LSB 1.45519e-11), |x5| <= 867371863 (1.31 bits below INT32_MAX), row shift 16
  *   x6: Q-5.36 (LSB 1.45519e-11), |x6| <= 689967603 (1.64 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 81099369386082304; state accumulators |acc_i| <= 1152882923329218616, 576572085656515880, 1180957422635016, 4990560201983928, 987445617520560, 97285343619504, 45949343377768
+ *   output accumulator |acc| <= 81099369386082304; state accumulators |acc_i| <= 1152882923329218616, 576572085656548648, 1180957422635016, 4990560201983928, 987445617520560, 97285343619504, 45949343377768
  *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
- * |force - float controller| <= 29.7068 N for the same inputs and applied force. */
+ * |force - float controller| <= 29.7076 N for the same inputs and applied force. */
 static const int32_t band1_out_coef[BAND1_NX + BAND1_NY] = {
     -27970378, 9204968, -253390, 139421,
     153974, 2821, 16987, 127283038,
@@ -83,7 +83,7 @@ static const int32_t band1_out_coef[BAND1_NX + BAND1_NY] = {
 /* BAND1_NX rows of [x0..x6, y0, y1, u] */
 static const int32_t band1_state_coef[BAND1_NX * (BAND1_NX + BAND1_NY + 1)] = {
     536772884, 58062, 0, 0, 0, 0, 0, 655846, 1441072968, -147709,
-    -75150, 268386442, 0, 0, 0, 0, 0, -409988, 1684309389, 113447,
+    -75150, 268386442, 0, 0, 0, 0, 0, -409988, 1684309390, 113447,
     0, 0, 463861, 67048, 0, 0, 0, 1213793038, -31730467, -1714139,
     0, 0, -449640, 1855443, 0, 0, 0, 1224589920, -1382431, 17299277,
     0, 0, 0, 0, 425466, 0, 0, 2145646152, 48482359, 124475762,
@@ -119,17 +119,17 @@ static const ctrl_tables_t band1 = {
  *   x6: Q-5.36 (LSB 1.45519e-11), |x6| <= 988149974 (1.12 bits below INT32_MAX), row shift 16
  *   output accumulator |acc| <= 47450365341827072; state accumulators |acc_i| <= 576651419165714648, 576433030430031368, 1189909765114520, 5013883697367896, 501516692870592, 90766248461056, 65341313839728
  *   (INT64_MAX = 9223372036854775807; headroom 4.00 bits).
- * |force - float controller| <= 42.7251 N for the same inputs and applied force. */
+ * |force - float controller| <= 42.7250 N for the same inputs and applied force. */
 static const int32_t band2_out_coef[BAND2_NX + BAND2_NY] = {
-    7970266, 13756900, -161106, 75912,
+    -7970266, -13756900, -161106, 75912,
     -92964, 3565, -12192, 78981032,
     -1421344171,
 };
 
 /* BAND2_NX rows of [x0..x6, y0, y1, u] */
 static const int32_t band2_state_coef[BAND2_NX * (BAND2_NX + BAND2_NY + 1)] = {
-    268386730, 115387, 0, 0, 0, 0, 0, -932792, 1448960936, 213529,
-    -18918, 268386730, 0, 0, 0, 0, 0, -173357, -1107307920, 15899,
+    268386730, 115387, 0, 0, 0, 0, 0, 932792, -1448960936, -213529,
+    -18918, 268386730, 0, 0, 0, 0, 0, 173357, 1107307920, -15899,
     0, 0, 464057, 67556, 0, 0, 0, 1442204936, -29635253, 3352065,
     0, 0, -452815, 1856227, 0, 0, 0, 1678725684, -1198044, 13734537,
     0, 0, 0, 0, 213211, 0, 0, -1266997840, -20827704, -96672616,
