@@ -138,7 +138,7 @@ class FirmwareLink:
         self._force_id, self._status_id = self.force_msg.frame_id, self.status_msg.frame_id
         sock = getattr(bus, "socket", None)
         self._sock = sock if isinstance(sock, socket.socket) else None
-        self._sensor_header = CAN_FRAME_HEADER_STRUCT.pack(self._sensor_id, 8, 0, 8)
+        self._sensor_header = can_frame(self._sensor_id, bytes(8))[:8]
         # every frame sent and received, in order, for the log: (time, id, data, received) or a
         # python-can Message (frames other than the two data frames); written on close
         self._log: list[tuple[float, int, bytes, bool] | can.Message] = []
@@ -180,7 +180,8 @@ class FirmwareLink:
         stamp = time.time()
         try:
             if self._sock is not None:
-                self._sock.send(self._sensor_header + payload)
+                self._sock.send(self._sensor_header + payload if len(payload) == 8 else
+                                can_frame(self._sensor_id, payload))
             else:
                 self.bus.send(can.Message(arbitration_id=self._sensor_id, data=payload,
                                           is_extended_id=False, timestamp=stamp,
@@ -406,6 +407,13 @@ class FirmwareLink:
             self.log_writer.stop()
         finally:
             self.bus.shutdown()
+
+
+def can_frame(can_id: int, data: bytes) -> bytes:
+    """``struct can_frame`` of a classical data frame, as python-can's SocketCAN bus builds it:
+    id, length, flags 0, the length again (len8_dlc), the data zero-padded to 8 bytes."""
+    return (CAN_FRAME_HEADER_STRUCT.pack(can_id, len(data), 0, len(data))
+            + bytes(data).ljust(8, b"\0"))
 
 
 def _hold_seconds_of_frames(bus: can.BusABC) -> None:

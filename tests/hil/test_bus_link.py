@@ -230,3 +230,27 @@ def test_realtime_counts_late_answers(make_link):
     for _ in range(10):
         link.step(0.0, 0.0)
     assert link.timing()["late_frames"] >= 5
+
+
+def test_on_a_socketcan_bus_the_link_writes_python_cans_bytes(tmp_path):
+    """A SocketCAN bus's socket is written by the link itself: the bytes must be those python-can
+    would write (build_can_frame), for the 8-byte SensorFrame and a short one (the wrong-DLC
+    fault). A datagram socket pair stands in for the CAN socket."""
+    import socket
+
+    from can.interfaces.socketcan.socketcan import build_can_frame
+
+    ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    bus = can.Bus(interface="virtual", channel="socket-path")
+    bus.socket = ours
+    link = FirmwareLink(bus, "vcan-test", can.Logger(str(tmp_path / "bus.log")))
+    try:
+        for payload in (bytes(range(1, 9)), bytes(range(1, 8)), b""):
+            link.send_payload(payload)
+            assert theirs.recv(64) == build_can_frame(can.Message(
+                arbitration_id=link.sensor_msg.frame_id, data=payload, is_extended_id=False))
+    finally:
+        link.close()
+        ours.close()
+        theirs.close()
+    assert len((tmp_path / "bus.log").read_text().splitlines()) == 3
