@@ -58,8 +58,16 @@ include report/report.mk
 # `make demo` and each part of `make test` record their wall time and commit in
 # build/bench/times/<target>.json (bench/timed.py); `make bench` merges them, re-running nothing.
 TIMED      = $(PY) -m bench.timed --dir $(BUILD)/bench/times --name
-TEST_PARTS := lint test-layout regen-check report-check test-codegen test-firmware fuzz-smoke \
-              cross-test test-hil test-report
+# make test: the quick checks and the design first; then two lanes side by side, one core each:
+# the bus (its VM on one virtual CPU, then the host tests that read what it left) and the suites
+# that need no bus; then the report's tests on both cores. A TCG guest on one vCPU keeps about one
+# host core busy, so the host lane runs beside it in one process. The outputs both lanes read (the
+# ECU, design.json, the golden vectors) are made before they fork, so neither builds them.
+TEST_FIRST     := lint test-layout report-check regen-check
+TEST_BUS_LANE  := test-hil
+TEST_HOST_LANE := test-firmware fuzz-smoke cross-test test-codegen
+TEST_LAST      := test-report
+TEST_PARTS     := $(TEST_FIRST) $(TEST_BUS_LANE) $(TEST_HOST_LANE) $(TEST_LAST)
 
 # The main job: design and emit, build the ECU, then race passive, C1 (firmware over CAN) and C2.
 # regen writes design.json too; naming design-json here as well made make, which does not know
@@ -73,8 +81,24 @@ lint: $(VENV_STAMP) lint-c
 	$(VENV)/bin/ruff check codegen hil bench report tests
 
 test: system-deps $(VENV_STAMP)
-	@$(TIMED) test -- $(MAKE) --no-print-directory $(TEST_PARTS:%=timed-%)
+	@$(TIMED) test -- $(MAKE) --no-print-directory test-lanes
 	@echo "make test: all suites passed"
+
+.PHONY: test-lanes test-lane-bus test-lane-host
+test-lanes:
+	@$(MAKE) --no-print-directory $(TEST_FIRST:%=timed-%)
+	@$(MAKE) --no-print-directory firmware golden design-json
+	@$(MAKE) --no-print-directory -j2 test-lane-bus test-lane-host
+	@$(MAKE) --no-print-directory $(TEST_LAST:%=timed-%)
+# -j1: a lane's parts run in order even when the other lane has ended and left a job slot free.
+# The host half of tests/hil, after the VM, keeps its two workers: once the host lane ends they
+# have both cores, and before that nothing timed runs beside them.
+test-lane-bus:
+	@set -o pipefail; HIL_VM_CPUS=1 $(MAKE) --no-print-directory -j1 \
+		$(TEST_BUS_LANE:%=timed-%) 2>&1 | sed -u 's/^/[bus]  /'
+test-lane-host:
+	@set -o pipefail; $(MAKE) --no-print-directory -j1 PYTEST_JOBS=0 \
+		$(TEST_HOST_LANE:%=timed-%) 2>&1 | sed -u 's/^/[host] /'
 
 # One part of `make test` in its own make, timed.
 timed-%: $(VENV_STAMP)

@@ -29,8 +29,7 @@ endif
 # include the cantools command line on the logs the bus session left (HIL_BUS_LOGS=1: required).
 # The bus session collects only the test_bus_* files, without the hypothesis plugin: importing the
 # other files cost about 100 s in the emulated VM (tests/hil/conftest.py rejects a bus test
-# elsewhere). Nothing runs beside the VM: host suites at nice 19 beside it made its tests 2.2 times
-# slower (docs/bench.md).
+# elsewhere). `make test` runs this with HIL_VM_CPUS=1 and one host suite beside it (Makefile).
 test-hil: $(VENV_STAMP) firmware design-json
 	$(PY) -m hil.can.interface -- $(PY) -m pytest -q -p no:hypothesispytest -m bus \
 		$(wildcard tests/hil/test_bus_*.py)

@@ -17,6 +17,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import threading
 from pathlib import Path
@@ -29,6 +30,14 @@ GUEST_IFACE = "vcan0"
 TERMINAL_ENV = "HIL_TERMINAL"
 # Exit code of the guest script when vcan0 cannot be made (distinct from pytest's and make's).
 VCAN_SETUP_FAILED = 90
+# Drivers udev would load for the emulated q35 machine (the same under TCG on any host): none is
+# needed for vcan, and loading them over 9p under TCG took 15 s of a 30 s boot.
+UNUSED_MODULES = (
+    "kvm_amd", "kvm_intel", "kvm", "ccp", "irqbypass", "crct10dif_pclmul", "crc32_pclmul",
+    "crc32c_intel", "ghash_clmulni_intel", "sha512_ssse3", "sha256_ssse3", "sha1_ssse3", "sr_mod",
+    "cdrom", "sg", "iTCO_wdt", "intel_pmc_bxt", "iTCO_vendor_support", "aesni_intel", "ahci",
+    "libahci", "libata", "evdev", "i6300esb", "psmouse", "i2c_i801", "pcspkr", "serio_raw",
+    "lpc_ich", "button")
 INSTALL_HINT = (
     "install QEMU and a kernel with vcan (Debian: apt-get install -y qemu-system-x86 "
     "linux-image-amd64) and virtme-ng (make venv installs it), or give the host a vcan "
@@ -77,12 +86,23 @@ def vm_problem() -> str | None:
     return None
 
 
+def _cached_trees() -> list[tuple[str, Path]]:
+    """(9p mount tag, directory) of the read-only trees the guest mounts again with its page cache
+    on: the venv and the standard library, which every Python start in the guest reads."""
+    trees = [REPO / ".venv", Path(sysconfig.get_paths()["stdlib"])]
+    return [(f"hilro{i}", tree) for i, tree in enumerate(trees) if tree.is_dir()]
+
+
 def _guest_script(command: list[str], rc_file: Path, env: dict[str, str]) -> str:
     """Shell script the guest runs: make vcan0, run ``command``, record its exit code."""
     exports = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(env.items()))
     rc = shlex.quote(str(rc_file))
+    mounts = [f"mount -t 9p -o trans=virtio,version=9p2000.L,ro,cache=loose,msize=512000 {tag} "
+              f"{shlex.quote(str(tree))} 2>/dev/null || echo 'vm: {tree} stays uncached' >&2"
+              for tag, tree in _cached_trees()]
     return "\n".join([
         "#!/bin/sh",
+        *mounts,
         f"if ! {{ modprobe vcan && ip link add dev {GUEST_IFACE} type vcan"
         f" && ip link set up {GUEST_IFACE}; }}; then",
         f"  echo 'vm: could not create {GUEST_IFACE} in the guest' >&2",
@@ -104,6 +124,34 @@ def _relay(pipe) -> None:
     for chunk in iter(lambda: pipe.read1(65536), b""):
         out.write(chunk)
         out.flush()
+
+
+def vm_cpus() -> int:
+    """The guest's virtual CPUs: ``HIL_VM_CPUS`` (a positive whole number), else 2. ``make test``
+    gives its bus session one, so that the host suites beside it have the other core."""
+    text = os.environ.get("HIL_VM_CPUS", "2")
+    if not text.isdigit() or int(text) < 1:
+        raise VmUnavailable(f"HIL_VM_CPUS: a positive whole number of virtual CPUs, got {text!r}")
+    return int(text)
+
+
+def vng_command(script: Path) -> list[str]:
+    """The ``vng`` command line that boots the VM and runs ``sh script`` in it.
+
+    9p for every tree (``--force-9p``: the same on every host, and no wait for a virtiofsd that
+    cannot start), the drivers the bus does not need kept out (UNUSED_MODULES), one extra
+    read-only 9p export per cached tree (:func:`_cached_trees`), ``vm_cpus()`` virtual CPUs.
+    """
+    fsdevs = " ".join(
+        f"-fsdev local,id={tag},path={tree},security_model=none,readonly=on,multidevs=remap "
+        f"-device virtio-9p-pci,fsdev={tag},mount_tag={tag}" for tag, tree in _cached_trees())
+    vng = [_vng(), "--run", str(newest_kernel()), "--user", "root", "--cpus", str(vm_cpus()),
+           "--force-9p", "--append", "modprobe.blacklist=" + ",".join(UNUSED_MODULES),
+           f"--qemu-opts={fsdevs}", "--memory", "2G", "--rwdir", str(REPO), "--cwd", str(REPO),
+           "--exec", f"sh {shlex.quote(str(script))}"]
+    if os.environ.get("HIL_VM_KVM") != "1":
+        vng.insert(3, "--disable-kvm")
+    return vng
 
 
 def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
@@ -129,6 +177,7 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
     problem = vm_problem()
     if problem is not None:
         raise VmUnavailable(problem)
+    vm_cpus()  # a bad HIL_VM_CPUS is refused before anything is written
     VM_WORK.mkdir(parents=True, exist_ok=True)
     # The host's HIL_* settings (e.g. HIL_ECU_BINARY) reach the guest; the rest is fixed.
     forwarded = {k: v for k, v in os.environ.items() if k.startswith("HIL_")}
@@ -140,11 +189,7 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
         rc_file = Path(work) / "rc"
         script = Path(work) / "guest.sh"
         script.write_text(_guest_script(command, rc_file, guest_env))
-        vng = [_vng(), "--run", str(newest_kernel()), "--user", "root", "--cpus", "2",
-               "--memory", "2G", "--rwdir", str(REPO), "--cwd", str(REPO),
-               "--exec", f"sh {shlex.quote(str(script))}"]
-        if os.environ.get("HIL_VM_KVM") != "1":
-            vng.insert(3, "--disable-kvm")
+        vng = vng_command(script)
         host_env = {**os.environ, "PATH": f"{VENV_BIN}:{os.environ.get('PATH', '/usr/bin:/bin')}"}
         # QEMU opens the console files with O_TRUNC: handed a redirected stdout it would wipe
         # what the caller wrote there before, so the guest's output comes through a pipe.

@@ -131,19 +131,19 @@ def test_stable_with_the_slowest_and_the_fastest_actuator(shipped, name):
         assert np.max(np.abs(loop.poles())) < 1.0, (name, ms, spring, bw, delay)
 
 
-def test_heavy_band_table_survives_the_actuator_ends():
+def test_heavy_band_table_survives_the_actuator_ends(paper_result):
     """The heavy band's table, designed on its own box (the band the bench found unstable with a
-    near-ideal actuator before the box had the actuator axis), on the same ends."""
-    from threadpoolctl import threadpool_limits
-
+    near-ideal actuator before the box had the actuator axis), on the same ends. The band's design
+    is the one the back end made (``design_band`` in its band job), kept with the paper car's."""
     from codegen.analysis import discretize as dz
     from codegen.inputs.vehicle import load_vehicle
-    from codegen.synthesis.schedule import band_vehicle, design_band
+    from codegen.synthesis.schedule import band_vehicle
 
     v = load_vehicle()
     heavy = len(v.schedule.bands) - 1
-    with threadpool_limits(limits=1, user_api="blas"):
-        design = design_band(v, heavy)
+    band = paper_result.schedule.bands[heavy]
+    assert band.index == heavy and band.vehicle == band_vehicle(v, heavy)
+    design = band.design
     dc = dz.controller_to_firmware(design.controllers["c1"], design.plant.Dyu, v.dt)
     k = {x: getattr(dc, x) for x in "ABCDE"}
     lo, hi = band_vehicle(v, heavy).uncertainty.sprung_mass_range

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sysconfig
 import time
 from pathlib import Path
 
@@ -107,13 +108,17 @@ def test_with_bus_needs_a_value():
         vm.with_bus(["run", "--bus"], "vcan0")
 
 
-def stub_tools(tmp_path: Path, ip_rc: int) -> dict[str, str]:
-    """modprobe and ip stand-ins (so the guest script runs on this host); ip exits ``ip_rc``."""
+def stub_tools(tmp_path: Path, ip_rc: int, mount_rc: int = 0) -> dict[str, str]:
+    """modprobe, ip and mount stand-ins (so the guest script runs on this host); ip exits
+    ``ip_rc``, mount ``mount_rc`` after appending its arguments to ``tmp_path/mounts``."""
     stubs = tmp_path / "bin"
     stubs.mkdir()
     for tool, rc in (("modprobe", 0), ("ip", ip_rc)):
         (stubs / tool).write_text(f"#!/bin/sh\nexit {rc}\n")
         (stubs / tool).chmod(0o755)
+    log = tmp_path / "mounts"
+    (stubs / "mount").write_text(f'#!/bin/sh\necho "$*" >> {log}\nexit {mount_rc}\n')
+    (stubs / "mount").chmod(0o755)
     return {**os.environ, "PATH": f"{stubs}:{os.environ['PATH']}"}
 
 
@@ -124,6 +129,47 @@ def test_guest_script_runs_the_command_and_records_its_exit_code(tmp_path):
                                        {"HIL_X": "a b"}))
     done = subprocess.run(["sh", str(script)], env=stub_tools(tmp_path, 0), check=False)
     assert done.returncode == 7 and rc_file.read_text().strip() == "7"
+
+
+@pytest.mark.parametrize("mount_rc", [0, 32])
+def test_guest_script_mounts_the_cached_trees_and_runs_without_them(tmp_path, mount_rc):
+    """The venv and the standard library again, read-only with the guest's page cache on (in the
+    VM each import's stat went to the host, 2-5 ms); a mount that fails leaves them uncached."""
+    rc_file = tmp_path / "rc"
+    script = tmp_path / "guest.sh"
+    script.write_text(vm._guest_script(["true"], rc_file, {}))
+    done = subprocess.run(["sh", str(script)], env=stub_tools(tmp_path, 0, mount_rc),
+                          check=False, capture_output=True, text=True)
+    assert done.returncode == 0 and rc_file.read_text().strip() == "0"
+    trees = vm._cached_trees()
+    assert [tree for _, tree in trees] == [vm.REPO / ".venv",
+                                           Path(sysconfig.get_paths()["stdlib"])]
+    mounts = (tmp_path / "mounts").read_text().splitlines()
+    assert mounts == [f"-t 9p -o trans=virtio,version=9p2000.L,ro,cache=loose,msize=512000 "
+                      f"{tag} {tree}" for tag, tree in trees]
+    assert ("stays uncached" in done.stderr) == (mount_rc != 0)
+
+
+def test_vng_command_exports_the_cached_trees_and_keeps_the_unused_drivers_out(monkeypatch):
+    monkeypatch.delenv("HIL_VM_KVM", raising=False)
+    monkeypatch.setenv("HIL_VM_CPUS", "1")
+    monkeypatch.setattr(vm, "newest_kernel", lambda: Path("/boot/vmlinuz-6.1.0-1-amd64"))
+    cmd = vm.vng_command(Path("/x/guest.sh"))
+    assert cmd[cmd.index("--cpus") + 1] == "1" and "--force-9p" in cmd and "--disable-kvm" in cmd
+    assert cmd[cmd.index("--append") + 1] == "modprobe.blacklist=" + ",".join(vm.UNUSED_MODULES)
+    assert "vcan" not in vm.UNUSED_MODULES and "can_raw" not in vm.UNUSED_MODULES
+    opts = next(a for a in cmd if a.startswith("--qemu-opts="))
+    for tag, tree in vm._cached_trees():
+        assert f"path={tree},security_model=none,readonly=on" in opts
+        assert f"mount_tag={tag}" in opts
+    assert cmd[-2:] == ["--exec", "sh /x/guest.sh"]
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1", ""])
+def test_bad_vm_cpus_is_refused_naming_the_variable(monkeypatch, value):
+    monkeypatch.setenv("HIL_VM_CPUS", value)
+    with pytest.raises(vm.VmUnavailable, match="HIL_VM_CPUS"):
+        vm.vm_cpus()
 
 
 def test_guest_script_fails_when_vcan_cannot_be_made(tmp_path):
