@@ -9,6 +9,7 @@ went unstable with 3 ms of extra delay.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -142,7 +143,9 @@ def test_heavy_band_table_survives_the_actuator_ends(paper_result):
     v = load_vehicle()
     heavy = len(v.schedule.bands) - 1
     band = paper_result.schedule.bands[heavy]
-    assert band.index == heavy and band.vehicle == band_vehicle(v, heavy)
+    # the same band car whichever path the kept result was made from
+    assert band.index == heavy
+    assert dataclasses.replace(band.vehicle, path=v.path) == band_vehicle(v, heavy)
     design = band.design
     dc = dz.controller_to_firmware(design.controllers["c1"], design.plant.Dyu, v.dt)
     k = {x: getattr(dc, x) for x in "ABCDE"}
