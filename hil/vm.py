@@ -31,7 +31,7 @@ TERMINAL_ENV = "HIL_TERMINAL"
 # Exit code of the guest script when vcan0 cannot be made (distinct from pytest's and make's).
 VCAN_SETUP_FAILED = 90
 # Drivers udev would load for the emulated q35 machine (the same under TCG on any host): none is
-# needed for vcan, and loading them over 9p under TCG took 15 s of a 30 s boot.
+# needed for vcan, and with them udev took 20 s of a 30 s boot over 9p under TCG (5.6 s without).
 UNUSED_MODULES = (
     "kvm_amd", "kvm_intel", "kvm", "ccp", "irqbypass", "crct10dif_pclmul", "crc32_pclmul",
     "crc32c_intel", "ghash_clmulni_intel", "sha512_ssse3", "sha256_ssse3", "sha1_ssse3", "sr_mod",
@@ -135,17 +135,18 @@ def vm_cpus() -> int:
     return int(text)
 
 
-def vng_command(script: Path) -> list[str]:
-    """The ``vng`` command line that boots the VM and runs ``sh script`` in it.
+def vng_command(script: Path, cpus: int) -> list[str]:
+    """The ``vng`` command line that boots the VM with ``cpus`` virtual CPUs and runs
+    ``sh script`` in it.
 
     9p for every tree (``--force-9p``: the same on every host, and no wait for a virtiofsd that
     cannot start), the drivers the bus does not need kept out (UNUSED_MODULES), one extra
-    read-only 9p export per cached tree (:func:`_cached_trees`), ``vm_cpus()`` virtual CPUs.
+    read-only 9p export per cached tree (:func:`_cached_trees`).
     """
     fsdevs = " ".join(
         f"-fsdev local,id={tag},path={tree},security_model=none,readonly=on,multidevs=remap "
         f"-device virtio-9p-pci,fsdev={tag},mount_tag={tag}" for tag, tree in _cached_trees())
-    vng = [_vng(), "--run", str(newest_kernel()), "--user", "root", "--cpus", str(vm_cpus()),
+    vng = [_vng(), "--run", str(newest_kernel()), "--user", "root", "--cpus", str(cpus),
            "--force-9p", "--append", "modprobe.blacklist=" + ",".join(UNUSED_MODULES),
            f"--qemu-opts={fsdevs}", "--memory", "2G", "--rwdir", str(REPO), "--cwd", str(REPO),
            "--exec", f"sh {shlex.quote(str(script))}"]
@@ -177,7 +178,7 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
     problem = vm_problem()
     if problem is not None:
         raise VmUnavailable(problem)
-    vm_cpus()  # a bad HIL_VM_CPUS is refused before anything is written
+    cpus = vm_cpus()  # a bad HIL_VM_CPUS is refused before anything is written
     VM_WORK.mkdir(parents=True, exist_ok=True)
     # The host's HIL_* settings (e.g. HIL_ECU_BINARY) reach the guest; the rest is fixed.
     forwarded = {k: v for k, v in os.environ.items() if k.startswith("HIL_")}
@@ -189,7 +190,7 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
         rc_file = Path(work) / "rc"
         script = Path(work) / "guest.sh"
         script.write_text(_guest_script(command, rc_file, guest_env))
-        vng = vng_command(script)
+        vng = vng_command(script, cpus)
         host_env = {**os.environ, "PATH": f"{VENV_BIN}:{os.environ.get('PATH', '/usr/bin:/bin')}"}
         # QEMU opens the console files with O_TRUNC: handed a redirected stdout it would wipe
         # what the caller wrote there before, so the guest's output comes through a pipe.

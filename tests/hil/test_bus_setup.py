@@ -154,7 +154,7 @@ def test_vng_command_exports_the_cached_trees_and_keeps_the_unused_drivers_out(m
     monkeypatch.delenv("HIL_VM_KVM", raising=False)
     monkeypatch.setenv("HIL_VM_CPUS", "1")
     monkeypatch.setattr(vm, "newest_kernel", lambda: Path("/boot/vmlinuz-6.1.0-1-amd64"))
-    cmd = vm.vng_command(Path("/x/guest.sh"))
+    cmd = vm.vng_command(Path("/x/guest.sh"), vm.vm_cpus())
     assert cmd[cmd.index("--cpus") + 1] == "1" and "--force-9p" in cmd and "--disable-kvm" in cmd
     assert cmd[cmd.index("--append") + 1] == "modprobe.blacklist=" + ",".join(vm.UNUSED_MODULES)
     assert "vcan" not in vm.UNUSED_MODULES and "can_raw" not in vm.UNUSED_MODULES
