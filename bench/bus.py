@@ -1,17 +1,17 @@
 """Speed of the bench's bus link to the firmware, for ``make bench-hil``.
 
 ``python -m bench.bus --iface vcan0 --out build/bench/hil.json`` runs the real ECU in one process
-on one bus (so in one VM where there is no host CAN). One lock-step session alternates, in
-``--rounds`` rounds, three ways of stepping it (``--steps`` steps each in all), so a change in the
-machine's load falls on all three alike:
+on one bus (so in one VM where there is no host CAN). One lock-step session interleaves three ways
+of stepping it, ``--steps`` steps each, at every 1 % of the full scenario's steps
+(:func:`interleaved`), so a change in the machine's load falls on all three alike:
 
 - raw echo: prebuilt, E2E-protected sensor frames sent with python-can, each followed by waiting
   for its ForceCmd, nothing coded or checked in Python: the floor of any lock-step;
 - lock-step: sensor frames through the link's per-frame path (encode, E2E, send, receive, decode,
   check) as fast as each answer comes back;
-- full scenario: ``class-b-30`` through :func:`hil.sim.run.run_scenario` as ``python -m hil run``
-  does it where the bus is (road, sensors, plant, trace; the float reference and the plots are the
-  host's work).
+- full scenario: one ``class-b-30`` run through :func:`hil.sim.run.run_scenario` as
+  ``python -m hil run`` does it where the bus is (set-up, road, sensors, plant, trace; the float
+  reference and the plots are the host's work).
 
 A second session:
 
@@ -19,6 +19,9 @@ A second session:
   sensor-to-force latency (send instant to the kernel receive timestamp of the answer), its
   jitter, the send-instant delay and the late-frame count
   (:meth:`hil.can.link.FirmwareLink.timing`).
+
+A short warm-up of each kind runs first, untimed (its seconds are reported): the first run of any
+code in a TCG guest pays for its translation once.
 
 ``ratios`` relates the three rates, which depend on the machine far less than the rates do:
 full scenario / lock-step (the bench's own cost per step; target >= 0.9) and lock-step / raw echo
@@ -49,6 +52,7 @@ from hil.sim import scenarios
 from hil.sim.run import run_scenario
 
 FULL_SCENARIO = "class-b-30"
+WARMUP_STEPS = 200  # steps of each kind run once before the timed ones
 
 
 def sensor_sweep(k: int) -> tuple[float, float]:
@@ -112,40 +116,64 @@ def _lockstep_round(link, first: int, count: int) -> float:
     return time.perf_counter() - started
 
 
-def interleaved(iface: str, steps: int, rounds: int, vehicle_path: Path, log_dir: Path,
+def interleaved(iface: str, steps: int, vehicle_path: Path, log_dir: Path,
                 binary: Path) -> dict:
-    """Raw echo, lock-step and full-scenario rates in one ECU session, in alternating rounds.
+    """Raw echo, lock-step and full-scenario rates in one ECU session, interleaved finely.
 
-    Each round runs steps/rounds steps of each kind, so a change in the machine's load during
-    the run (other jobs, other VMs) falls on all three alike. The full scenario's time is its
-    closed loop and the set-up before it (``wall`` of :func:`hil.sim.run.run_scenario`; the
-    metrics and files after the loop are not counted).
+    One ``class-b-30`` run of ``steps`` steps (:func:`hil.sim.run.run_scenario`, its set-up once,
+    as ``python -m hil run`` does it) reports its progress every 1 % of its steps; at each report
+    as many raw-echo and lock-step steps run as the scenario has done since the last one. A change
+    in the machine's load (on this machine the same 1 000 steps took from 2.0 to 3.4 s within a
+    minute) so falls on all three alike. The full scenario's time is its set-up and closed loop
+    (``wall``; the metrics and files after the loop are not counted) less the time spent in those
+    reports. A warm-up of :data:`WARMUP_STEPS` steps of each kind runs first, reported as
+    ``warmup`` but not counted.
     """
     vehicle = load_vehicle(vehicle_path)
     scenario = scenarios.build(FULL_SCENARIO, vehicle)
-    count = steps // rounds
-    seconds = dict.fromkeys(("raw_echo", "lockstep", "full_scenario"), 0.0)
+    warm = min(steps, WARMUP_STEPS)
+    seconds = {"raw_echo": 0.0, "lockstep": 0.0, "inside": 0.0}
+    taken = 0  # raw-echo (and lock-step) steps run so far
+
+    def full_run(count: int, seed: int, progress=None) -> dict:
+        return run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
+                            duration=count * vehicle.dt, seed=seed, plots=False,
+                            progress=progress)["wall"]
+
+    def beside(done: int, _total: int) -> None:
+        nonlocal taken
+        started = time.monotonic()
+        first, count = 2 * taken, done - taken
+        seconds["raw_echo"] += _raw_round(link, first, count)
+        seconds["lockstep"] += _lockstep_round(link, first + count, count)
+        taken = done
+        seconds["inside"] += time.monotonic() - started
+
     with firmware_link(iface, log_path=log_dir / "lockstep.log", period_s=vehicle.dt,
                        binary=binary) as link:
-        for r in range(rounds):
-            seconds["raw_echo"] += _raw_round(link, 2 * r * count, count)
-            seconds["lockstep"] += _lockstep_round(link, (2 * r + 1) * count, count)
-            result = run_scenario(scenario, link, vehicle, out_dir=log_dir / "full-scenario",
-                                  duration=count * vehicle.dt, seed=r, plots=False)
-            seconds["full_scenario"] += result["wall"]["setup_s"] + result["wall"]["loop_s"]
+        # Not counted: under TCG the first run of any code is translated first, a one-off cost
+        # that would fall on whichever kind runs a code path first (the full scenario's set-up
+        # reaches most new code: 0.67 s on its first call in the VM, 0.04 s after).
+        first = 2 * steps
+        wall = full_run(warm, 1)
+        warmup = {"steps": warm, "raw_echo_s": _raw_round(link, first, warm),
+                  "lockstep_s": _lockstep_round(link, first + warm, warm),
+                  "full_scenario_s": wall["setup_s"] + wall["loop_s"]}
+        wall = full_run(steps, 0, beside)
         frames = link.frames()
     if frames["lost"] or frames["e2e_errors"] or frames["stale"]:
         raise RuntimeError(f"bus bench: frames lost, stale or failing E2E: {frames}")
-    n = count * rounds
+    if taken != steps:
+        raise RuntimeError(f"bus bench: {taken} raw-echo steps beside {steps} scenario steps")
+    full_s = wall["setup_s"] + wall["loop_s"] - seconds["inside"]
     return {
-        "rounds": rounds, "frames": frames,
-        "raw_echo": {"steps": n, "seconds": seconds["raw_echo"],
-                     "round_trips_per_s": n / seconds["raw_echo"]},
-        "lockstep": {"steps": n, "seconds": seconds["lockstep"],
-                     "steps_per_s": n / seconds["lockstep"]},
-        "full_scenario": {"scenario": FULL_SCENARIO, "steps": n,
-                          "seconds": seconds["full_scenario"],
-                          "steps_per_s": n / seconds["full_scenario"]},
+        "frames": frames, "warmup": warmup,
+        "raw_echo": {"steps": steps, "seconds": seconds["raw_echo"],
+                     "round_trips_per_s": steps / seconds["raw_echo"]},
+        "lockstep": {"steps": steps, "seconds": seconds["lockstep"],
+                     "steps_per_s": steps / seconds["lockstep"]},
+        "full_scenario": {"scenario": FULL_SCENARIO, "steps": steps, "seconds": full_s,
+                          "setup_s": wall["setup_s"], "steps_per_s": steps / full_s},
     }
 
 
@@ -155,8 +183,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="JSON file to write")
     p.add_argument("--steps", type=int, default=5000,
                    help="steps of the raw echo, the lock-step and the full scenario (default 5000)")
-    p.add_argument("--rounds", type=int, default=5,
-                   help="alternating rounds the --steps are split into (default 5)")
     p.add_argument("--rt-steps", type=int, default=3000, help="real-time steps (default 3000)")
     p.add_argument("--rt-period-ms", type=float, metavar="MS",
                    help="real-time period (default: the vehicle's sample period)")
@@ -166,9 +192,6 @@ def main(argv: list[str] | None = None) -> int:
     for option, value in (("--steps", args.steps), ("--rt-steps", args.rt_steps)):
         if value < 100:
             p.error(f"{option}: must be >= 100, got {value}")
-    if not 1 <= args.rounds <= args.steps // 100:
-        p.error(f"--rounds: must be 1..{args.steps // 100} (at least 100 steps a round), got "
-                f"{args.rounds}")
     period_s = load_vehicle(args.vehicle).dt
     rt_period_s = period_s if args.rt_period_ms is None else args.rt_period_ms / 1000
     if not (math.isfinite(rt_period_s) and rt_period_s > 0):
@@ -177,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = {
             "part": "hil", "where": where(), "iface": args.iface, "period_s": period_s,
-            **interleaved(args.iface, args.steps, args.rounds, args.vehicle, log_dir,
+            **interleaved(args.iface, args.steps, args.vehicle, log_dir,
                           args.binary),
             "realtime": realtime(args.iface, args.rt_steps, rt_period_s, log_dir, args.binary),
         }

@@ -11,6 +11,7 @@ so the code reaches the caller even if virtme-ng does not pass it on.
 
 from __future__ import annotations
 
+import compileall
 import os
 import re
 import shlex
@@ -38,6 +39,10 @@ UNUSED_MODULES = (
     "cdrom", "sg", "iTCO_wdt", "intel_pmc_bxt", "iTCO_vendor_support", "aesni_intel", "ahci",
     "libahci", "libata", "evdev", "i6300esb", "psmouse", "i2c_i801", "pcspkr", "serio_raw",
     "lpc_ich", "button")
+# The repository's packages the guest imports. The guest writes no bytecode
+# (PYTHONDONTWRITEBYTECODE in its environment), so each guest process compiled every module that
+# had no current .pyc from the host in the emulated CPU: 8 s of the bus tests' 80 s collection.
+GUEST_PACKAGES = ("codegen", "hil", "bench", "report")
 INSTALL_HINT = (
     "install QEMU and a kernel with vcan (Debian: apt-get install -y qemu-system-x86 "
     "linux-image-amd64) and virtme-ng (make venv installs it), or give the host a vcan "
@@ -155,6 +160,17 @@ def vng_command(script: Path, cpus: int) -> list[str]:
     return vng
 
 
+def compile_sources(root: Path = REPO, packages: tuple[str, ...] = GUEST_PACKAGES) -> None:
+    """Write the current .pyc of every module of ``packages`` under ``root``, on the host.
+
+    Whatever PYTHONDONTWRITEBYTECODE says (compileall writes them), so the guest reads compiled
+    modules; a module that does not compile is left to fail in the guest, with its traceback.
+    """
+    for name in packages:
+        if (root / name).is_dir():
+            compileall.compile_dir(root / name, quiet=2, workers=1)
+
+
 def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
               env: dict[str, str] | None = None) -> int:
     """Boot one VM with ``vcan0`` up, run ``command`` in the repository root, return its exit code.
@@ -180,6 +196,7 @@ def run_in_vm(command: list[str], *, timeout_s: float = 3600.0,
         raise VmUnavailable(problem)
     cpus = vm_cpus()  # a bad HIL_VM_CPUS is refused before anything is written
     VM_WORK.mkdir(parents=True, exist_ok=True)
+    compile_sources()
     # The host's HIL_* settings (e.g. HIL_ECU_BINARY) reach the guest; the rest is fixed.
     forwarded = {k: v for k, v in os.environ.items() if k.startswith("HIL_")}
     guest_env = {"PATH": f"{VENV_BIN}:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",

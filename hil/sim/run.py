@@ -91,10 +91,10 @@ class _Loop:
     def run(self, road: np.ndarray, noise: list[tuple[float, float]], substeps: int,
             progress: Progress | None) -> Trace:
         n = self.rec.shape[1]
-        report_every = max(1, n // 100)
+        chunk = max(1, n // 100)  # progress after every 1 % of the periods, as _closed_loop's
         for k in range(n):
             self.step(k, noise[k], road[k * substeps:(k + 1) * substeps + 1])
-            if progress is not None and (k % report_every == 0 or k == n - 1):
+            if progress is not None and ((k + 1) % chunk == 0 or k == n - 1):
                 progress(k + 1, n)
         return Trace(*self.rec)
 
@@ -162,34 +162,43 @@ def _closed_loop(link: ControllerLink, plant: QuarterCar, update: PeriodUpdate,
     g0, g1, g2, g3 = update.gamma
     a0, a1, a2, a3 = (float(v) for v in plant.acc_row)
     inv_ms = 1.0 / plant.vehicle.ms
-    read_defl, read_acc = sensors.deflection.read, sensors.acceleration.read
+    # The readings as read() forms them, raw count × scale, without its call and lookups.
+    count_defl, count_acc = sensors.deflection.raw, sensors.acceleration.raw
+    q_defl, q_acc = sensors.deflection.scale, sensors.acceleration.scale
     split = link if hasattr(link, "begin_step") and hasattr(link, "end_step") else _WholeStep(link)
     begin, end, name = split.begin_step, split.end_step, link.name
+    isfinite = math.isfinite
     x0, x1, x2, x3 = (float(v) for v in plant.x)
     u = 0.0
     rec = []
     record = rec.append
-    report_every = max(1, n // 100)
-    for k, ((r0, r1, r2, r3), (n_defl, n_acc)) in enumerate(zip(update.road, noise,
-                                                                 strict=True)):
-        acc_free = a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
-        _, defl = read_defl(x0, n_defl)
-        _, acc = read_acc(acc_free + u * inv_ms, n_acc)  # the force of the last period acts
-        begin(defl, acc)
-        record_x0, record_x2 = x0, x2
-        x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + r0,
-                          p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + r1,
-                          p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + r2,
-                          p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + r3)
-        u = float(end())
-        if not math.isfinite(u):
-            raise ArithmeticError(f"controller {name}: non-finite force at step {k}")
-        a = min(max(u, -f_max), f_max)  # the actuator saturates, as the plant's does
-        record((acc_free, record_x0, record_x2, u, a, defl, acc))
-        x0, x1, x2, x3 = x0 + g0 * a, x1 + g1 * a, x2 + g2 * a, x3 + g3 * a
-        u = a
-        if progress is not None and (k % report_every == 0 or k == n - 1):
-            progress(k + 1, n)
+    if len(noise) != n:
+        raise ValueError(f"noise: {len(noise)} samples for {n} periods")
+    # In chunks of 1 % of the periods, progress reported after each: no test in every period.
+    chunk = max(1, n // 100)
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+        for k, ((r0, r1, r2, r3), (n_defl, n_acc)) in enumerate(
+                zip(update.road[start:stop], noise[start:stop], strict=True), start):
+            acc_free = a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3
+            defl = count_defl(x0, n_defl) * q_defl
+            acc = count_acc(acc_free + u * inv_ms, n_acc) * q_acc  # the last period's force acts
+            begin(defl, acc)
+            record_x0, record_x2 = x0, x2
+            x0, x1, x2, x3 = (p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + r0,
+                              p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + r1,
+                              p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + r2,
+                              p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + r3)
+            u = float(end())
+            if not isfinite(u):
+                raise ArithmeticError(f"controller {name}: non-finite force at step {k}")
+            # The actuator saturates, as the plant's does (comparisons: min/max calls cost more).
+            a = f_max if u > f_max else -f_max if u < -f_max else u
+            record((acc_free, record_x0, record_x2, u, a, defl, acc))
+            x0, x1, x2, x3 = x0 + g0 * a, x1 + g1 * a, x2 + g2 * a, x3 + g3 * a
+            u = a
+        if progress is not None:
+            progress(stop, n)
     acc_free, susp_defl, tire_defl, force, applied, defl_reading, acc_reading = \
         np.array(rec, dtype=float).reshape(n, 7).T
     kt = plant.vehicle.kt

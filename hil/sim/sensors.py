@@ -12,7 +12,9 @@ noise sequence is drawn up front from the seed, so two closed loops can share it
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -70,15 +72,23 @@ class SensorModel:
         """``count`` noise samples n_k ~ N(0, noise_rms²)."""
         return self.noise_rms * rng.standard_normal(count)
 
-    def raw(self, value: float, noise: float) -> int:
-        """Raw DBC count of a reading: round(clip(v + b + n, ±FS) / q), clipped to the field."""
-        # Comparisons rather than min/max calls: the bench's closed loop reads twice a period.
-        fs = self.full_scale
-        reading = value + self.bias + noise
-        reading = fs if reading > fs else -fs if reading < -fs else reading
-        count = round(reading / self.scale)
-        return self.raw_max if count > self.raw_max else self.raw_min if count < self.raw_min \
-            else count
+    @cached_property
+    def raw(self) -> Callable[[float, float], int]:
+        """``raw(value, noise)``: the raw DBC count of a reading, round(clip(v + b + n, ±FS) / q)
+        clipped to the field.
+
+        A plain function with the constants bound, and comparisons rather than min/max calls:
+        the bench's closed loop calls it twice a period.
+        """
+        fs, bias, scale, low, high = (self.full_scale, self.bias, self.scale, self.raw_min,
+                                      self.raw_max)
+
+        def raw(value: float, noise: float) -> int:
+            reading = value + bias + noise
+            reading = fs if reading > fs else -fs if reading < -fs else reading
+            count = round(reading / scale)
+            return high if count > high else low if count < low else count
+        return raw
 
     def read(self, value: float, noise: float) -> tuple[int, float]:
         """(raw count, physical reading raw·q) of the true ``value`` with noise sample ``noise``."""

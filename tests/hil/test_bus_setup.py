@@ -253,3 +253,17 @@ def test_no_banner_means_no_socket_and_is_reported(tmp_path, monkeypatch):
     other = stand_in(tmp_path, 'echo "suspension-ecu: vcan1, triggered mode" >&2; sleep 5')
     with pytest.raises(EcuProcessError, match="no banner 'suspension-ecu: vcan0, "):
         EcuProcess("vcan0", log_path=tmp_path / "ecu.log", binary=other).start()
+
+
+def test_sources_are_compiled_for_the_guest_whatever_the_environment(tmp_path, monkeypatch):
+    import importlib.util
+    import sys
+
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)  # as PYTHONDONTWRITEBYTECODE=1
+    (tmp_path / "pkg" / "sub").mkdir(parents=True)
+    (tmp_path / "pkg" / "sub" / "mod.py").write_text("X = 1\n")
+    (tmp_path / "pkg" / "broken.py").write_text("def (:\n")
+    vm.compile_sources(tmp_path, ("pkg", "absent"))
+    pyc = Path(importlib.util.cache_from_source(str(tmp_path / "pkg" / "sub" / "mod.py")))
+    assert pyc.is_file()
+    assert not Path(importlib.util.cache_from_source(str(tmp_path / "pkg" / "broken.py"))).exists()

@@ -224,10 +224,10 @@ def test_progress_bar_reaches_the_end(vehicle, design):
     simulate(scenarios.build("bump", vehicle), vehicle, [design.link("c2")], duration=0.5, seed=0,
              sensors=SensorSet.from_vehicle(vehicle),
              progress=lambda done, total: (calls.append((done, total)), bar(done, total)))
-    assert calls[-1] == (500, 500) and len(calls) == 101
+    assert calls == [(5 * i, 500) for i in range(1, 101)]
     last = stream.getvalue().split("\r")[-1]
     assert last.endswith("\n") and "] 100% " in last and " steps/s" in last
-    assert stream.getvalue().count("\r") == 101
+    assert stream.getvalue().count("\r") == 100
 
 
 def test_fixed_tables_for_another_scaling_are_refused(vehicle, design):
