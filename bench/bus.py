@@ -126,8 +126,10 @@ def interleaved(iface: str, steps: int, vehicle_path: Path, log_dir: Path,
     in the machine's load (on this machine the same 1 000 steps took from 2.0 to 3.4 s within a
     minute) so falls on all three alike. The full scenario's time is its set-up and closed loop
     (``wall``; the metrics and files after the loop are not counted) less the time spent in those
-    reports. A warm-up of :data:`WARMUP_STEPS` steps of each kind runs first, reported as
-    ``warmup`` but not counted.
+    reports. Only its time is a result: the ECU it steps also answers the other kinds' frames in
+    between, so its controller state, and the run's metrics, are not those of a real run. A
+    warm-up of :data:`WARMUP_STEPS` steps of each kind runs first, reported as ``warmup`` but not
+    counted.
     """
     vehicle = load_vehicle(vehicle_path)
     scenario = scenarios.build(FULL_SCENARIO, vehicle)
