@@ -1,7 +1,9 @@
 """``python -m codegen``: vehicle file + DBC → firmware/generated/ and build/codegen/ reports.
 
 Exit codes: 0 done (or up to date with --check), 1 stale (--check; the differing files are named),
-2 bad input (the message names the field, frame or file), 3 the design or its proof failed.
+2 bad input (the message names the field, frame or file) or, with --check, a process not on the
+pinned floating point (``codegen.numerics``: its tables would differ in their last digits, which
+says nothing about the committed ones), 3 the design or its proof failed.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from codegen import numerics
 from codegen.files import write_json
 from codegen.implement.quantize import QuantizationError
 from codegen.inputs.protocol import DEFAULT_DBC
@@ -57,6 +60,13 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     say = None if args.quiet else print
+    try:
+        numerics.require()
+    except numerics.NumericsError as exc:
+        if args.check:
+            print(f"error: cannot check {args.out}: {exc}", file=sys.stderr)
+            return 2
+        print(f"warning: {exc}; the banner records it", file=sys.stderr)
     try:
         kept = None if args.fresh else design_cache.load(args.build_dir, args.vehicle, args.dbc,
                                                          args.controller)

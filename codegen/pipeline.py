@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen import numerics
 from codegen.analysis import discretize as dz
 from codegen.analysis.robustness import Box, BoxCheck
 from codegen.implement import realization
@@ -71,6 +72,7 @@ class Result:
     candidates: dict[str, Quantized]
     quantized_loop: LoopCheck
     comparisons: dict[str, golden.Comparison]
+    numerics: str                 # the floating point it was computed on (codegen.numerics)
     schedule: ScheduleResult | None = None
 
     @property
@@ -208,7 +210,7 @@ def run(vehicle_path: str | Path | None = None, dbc_path: str | Path | None = No
             raise QuantizationError(f"{comp.name}: the payload step does not switch tables")
         schedule = ScheduleResult(bands, tables, comp)
     return Result(vehicle, proto, design, firmware_controller, discrete, dp, loops, best, done,
-                  qloop, comps, schedule)
+                  qloop, comps, numerics.state(), schedule)
 
 
 def quantize_controller(chosen: dz.DiscreteController, dp: dz.DiscretePlant,

@@ -11,9 +11,9 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("codegen", "hil", "bench", "report")
 # The order data flows in; a module may import from its own stage or any earlier one.
-STAGES = ["codegen.files", "codegen.inputs", "codegen.model", "codegen.analysis",
-          "codegen.synthesis", "codegen.implement", "codegen.verify", "codegen.pipeline",
-          "codegen.output", "codegen.cli", "codegen.__main__",
+STAGES = ["codegen.numerics", "codegen.files", "codegen.inputs", "codegen.model",
+          "codegen.analysis", "codegen.synthesis", "codegen.implement", "codegen.verify",
+          "codegen.pipeline", "codegen.output", "codegen.cli", "codegen.__main__",
           "hil.vm", "hil.sim", "hil.can", "hil.cli", "hil.__main__", "bench", "report"]
 
 

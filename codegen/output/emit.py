@@ -1,7 +1,8 @@
 """Deterministic emission of firmware/generated/: controller tables, DBC codecs, protocol constants.
 
 Every file starts with the same banner: the SHA-256 of the vehicle file and of the DBC and the
-versions of the tools whose output it depends on; nothing time-dependent. :func:`render` builds all
+versions of the tools whose output it depends on, and the floating point the design ran on
+(``codegen.numerics``); nothing time-dependent. :func:`render` builds all
 files in memory; :func:`write` replaces them only after every one has been rendered, all or none
 (:func:`codegen.files.write_files_atomic`), so a failed run leaves the previous output untouched;
 :func:`stale` compares without writing.
@@ -28,13 +29,14 @@ CANTOOLS_DATE = re.compile(r"^( \* @brief This (?:header|source) file was genera
 
 
 def banner(result: Result) -> str:
-    """C comment naming the inputs (SHA-256) and tool versions; no timestamp."""
+    """C comment naming the inputs (SHA-256), tool versions and numerics; no timestamp."""
     versions = ", ".join(f"{p} {importlib.metadata.version(p)}" for p in TOOL_PACKAGES)
     v, p = result.vehicle, result.protocol
     return (f"/* {BANNER_MARK} - do not edit; `make regen` rewrites it.\n"
             f" * vehicle {v.path.name} sha256 {v.sha256}\n"
             f" * dbc     {p.path.name} sha256 {p.sha256}\n"
             f" * tools   {versions}\n"
+            f" * numerics {result.numerics}\n"
             f" */\n")
 
 

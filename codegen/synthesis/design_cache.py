@@ -5,8 +5,9 @@ and the codegen tests all need the same one of the same files. The CLI keeps the
 (design, bands, quantised tables, proofs, golden comparisons: everything before emission) in
 ``<build-dir>/design-cache/<key>.pickle`` and takes it from there when the key matches. The key is
 the SHA-256 of the vehicle file and the DBC (path and bytes), the firmware controller, every
-source file of ``codegen``, the Python, NumPy, SciPy and Slycot versions, the machine and the BLAS
-thread setting: any change to what the result depends on misses, and the design runs again
+source file of ``codegen``, the Python, NumPy, SciPy and Slycot versions, the machine and the
+floating point it runs (``codegen.numerics.state``: BLAS kernels, SIMD level, BLAS threads): any
+change to what the result depends on misses, and the design runs again
 (``python -m codegen --fresh`` ignores the kept one). The file is written whole or not at all
 (``codegen.files``); one that does not load is a miss.
 """
@@ -14,12 +15,12 @@ thread setting: any change to what the result depends on misses, and the design 
 from __future__ import annotations
 
 import hashlib
-import os
 import pickle
 import platform
 from importlib import metadata
 from pathlib import Path
 
+from codegen import numerics
 from codegen.files import write_bytes_atomic
 
 CODEGEN = Path(__file__).resolve().parents[1]
@@ -35,8 +36,7 @@ def key(vehicle_path: str | Path, dbc_path: str | Path, controller: str) -> str:
     h.update(controller.encode() + b"\0")
     for path in sorted(CODEGEN.rglob("*.py")):
         h.update(str(path.relative_to(CODEGEN)).encode() + b"\0" + path.read_bytes())
-    h.update(f"{platform.python_version()} {platform.machine()} "
-             f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}".encode())
+    h.update(f"{platform.python_version()} {platform.machine()} {numerics.state()}".encode())
     for dist in ("numpy", "scipy", "slycot"):
         try:
             h.update(f"{dist} {metadata.version(dist)}".encode())

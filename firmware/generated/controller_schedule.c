@@ -2,6 +2,7 @@
  * vehicle paper.toml sha256 962f91d431a5c9bc51386e593addaa190200ba916fc0fd40e352f5b13227443c
  * dbc     suspension.dbc sha256 bd773afcc22adbfaf652cb7b233d0ce4c57b0dd725b31bd852350191c1fd5c8f
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
+ * numerics OpenBLAS Haswell, NumPy 2.4.6 SIMD X86_V3, 1 BLAS thread(s)
  */
 /* Payload estimate
  * p = rshr(defl_gain * SuspDefl + force_gain * Force, 16), Q15.16 kg over the nominal
@@ -23,13 +24,13 @@
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
  *   x0: Q8.23 (LSB 1.19209e-07), |x0| <= 682101945 (1.65 bits below INT32_MAX), row shift 28
  *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 1047794885 (1.04 bits below INT32_MAX), row shift 28
- *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 706201062 (1.60 bits below INT32_MAX), row shift 20
- *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 836656880 (1.36 bits below INT32_MAX), row shift 19
- *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 676919510 (1.67 bits below INT32_MAX), row shift 19
+ *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 706201063 (1.60 bits below INT32_MAX), row shift 20
+ *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 836656881 (1.36 bits below INT32_MAX), row shift 19
+ *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 676919512 (1.67 bits below INT32_MAX), row shift 19
  *   x5: Q-6.37 (LSB 7.27596e-12), |x5| <= 858835334 (1.32 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 99344264361771008; state accumulators |acc_i| <= 576517308751654976, 576493494597031296, 2282921057374232, 1329720061118448, 998550460565240, 56939207015864
+ *   output accumulator |acc| <= 99344264361771008; state accumulators |acc_i| <= 576517308751654976, 576493494597031296, 2282921057472536, 1329720061183984, 998550460711312, 56939207015864
  *   (INT64_MAX = 9223372036854775807; headroom 4.00 bits).
- * |force - float controller| <= 34.8509 N for the same inputs and applied force. */
+ * |force - float controller| <= 34.8508 N for the same inputs and applied force. */
 static const int32_t band0_out_coef[BAND0_NX + BAND0_NY] = {
     -24085387, -20605459, 560294, -597155,
     -359532, 11290, -1583960223, -1146320612,
@@ -39,9 +40,9 @@ static const int32_t band0_out_coef[BAND0_NX + BAND0_NY] = {
 static const int32_t band0_state_coef[BAND0_NX * (BAND0_NX + BAND0_NY + 1)] = {
     268387386, 57605, 0, 0, 0, 0, 33932, -1100574128, -1022168,
     -37933, 268387386, 0, 0, 0, 0, 336004, 1663161738, 113808,
-    0, 0, 923920, 112948, 0, 0, 1646033839, -69529521, 3226769,
-    0, 0, -125753, 461960, 0, 0, 1990647580, -54501755, 40036682,
-    0, 0, 0, 0, 437689, 0, 1703204733, 54969385, -67242693,
+    0, 0, 923920, 112948, 0, 0, 1646033842, -69529521, 3226769,
+    0, 0, -125753, 461960, 0, 0, 1990647582, -54501755, 40036682,
+    0, 0, 0, 0, 437689, 0, 1703204737, 54969385, -67242694,
     0, 0, 0, 0, 0, 508, -7056926, -1670113083, -59385229,
 };
 
@@ -66,12 +67,12 @@ static const ctrl_tables_t band0 = {
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
  *   x0: Q9.22 (LSB 2.38419e-07), |x0| <= 663560143 (1.69 bits below INT32_MAX), row shift 29
  *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 717006716 (1.58 bits below INT32_MAX), row shift 28
- *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 567738683 (1.92 bits below INT32_MAX), row shift 19
- *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 547527384 (1.97 bits below INT32_MAX), row shift 21
- *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 746437190 (1.52 bits below INT32_MAX), row shift 19
- *   x5: Q-5.36 (LSB 1.45519e-11), |x5| <= 867371863 (1.31 bits below INT32_MAX), row shift 16
+ *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 567738681 (1.92 bits below INT32_MAX), row shift 19
+ *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 547527383 (1.97 bits below INT32_MAX), row shift 21
+ *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 746437187 (1.52 bits below INT32_MAX), row shift 19
+ *   x5: Q-5.36 (LSB 1.45519e-11), |x5| <= 867371857 (1.31 bits below INT32_MAX), row shift 16
  *   x6: Q-5.36 (LSB 1.45519e-11), |x6| <= 689967603 (1.64 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 81099369386082304; state accumulators |acc_i| <= 1152882923329218616, 576572085656548648, 1180957422635016, 4990560201983928, 987445617520560, 97285343619504, 45949343377768
+ *   output accumulator |acc| <= 81099369386082304; state accumulators |acc_i| <= 1152882923329218616, 576572085656548648, 1180957422569480, 4990560201575712, 987445617261184, 97285343433968, 45949343392768
  *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
  * |force - float controller| <= 29.7076 N for the same inputs and applied force. */
 static const int32_t band1_out_coef[BAND1_NX + BAND1_NY] = {
@@ -84,11 +85,11 @@ static const int32_t band1_out_coef[BAND1_NX + BAND1_NY] = {
 static const int32_t band1_state_coef[BAND1_NX * (BAND1_NX + BAND1_NY + 1)] = {
     536772884, 58062, 0, 0, 0, 0, 0, 655846, 1441072968, -147709,
     -75150, 268386442, 0, 0, 0, 0, 0, -409988, 1684309390, 113447,
-    0, 0, 463861, 67048, 0, 0, 0, 1213793038, -31730467, -1714139,
-    0, 0, -449640, 1855443, 0, 0, 0, 1224589920, -1382431, 17299277,
-    0, 0, 0, 0, 425466, 0, 0, 2145646152, 48482359, 124475762,
-    0, 0, 0, 0, 0, 31592, 0, 26599788, 1937802, -1900461362,
-    0, 0, 0, 0, 0, 0, 502, -75088, -1351556465, 38736255,
+    0, 0, 463861, 67048, 0, 0, 0, 1213793036, -31730467, -1714139,
+    0, 0, -449640, 1855443, 0, 0, 0, 1224589908, -1382431, 17299276,
+    0, 0, 0, 0, 425466, 0, 0, 2145646145, 48482359, 124475760,
+    0, 0, 0, 0, 0, 31592, 0, 26599786, 1937802, -1900461354,
+    0, 0, 0, 0, 0, 0, 502, -75088, -1351556465, 38736256,
 };
 
 static const uint8_t band1_state_shift[BAND1_NX] = BAND1_STATE_SHIFTS;
@@ -112,29 +113,29 @@ static const ctrl_tables_t band1 = {
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
  *   x0: Q8.23 (LSB 1.19209e-07), |x0| <= 889814053 (1.27 bits below INT32_MAX), row shift 28
  *   x1: Q9.22 (LSB 2.38419e-07), |x1| <= 687541490 (1.64 bits below INT32_MAX), row shift 28
- *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 681872621 (1.66 bits below INT32_MAX), row shift 19
- *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 653459179 (1.72 bits below INT32_MAX), row shift 21
- *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 892027947 (1.27 bits below INT32_MAX), row shift 18
- *   x5: Q-4.35 (LSB 2.91038e-11), |x5| <= 623645714 (1.78 bits below INT32_MAX), row shift 16
- *   x6: Q-5.36 (LSB 1.45519e-11), |x6| <= 988149974 (1.12 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 47450365341827072; state accumulators |acc_i| <= 576651419165714648, 576433030430031368, 1189909765114520, 5013883697367896, 501516692870592, 90766248461056, 65341313839728
+ *   x2: Q2.29 (LSB 1.86265e-09), |x2| <= 681872624 (1.66 bits below INT32_MAX), row shift 19
+ *   x3: Q1.30 (LSB 9.31323e-10), |x3| <= 653459182 (1.72 bits below INT32_MAX), row shift 21
+ *   x4: Q1.30 (LSB 9.31323e-10), |x4| <= 892027953 (1.27 bits below INT32_MAX), row shift 18
+ *   x5: Q-4.35 (LSB 2.91038e-11), |x5| <= 623645716 (1.78 bits below INT32_MAX), row shift 16
+ *   x6: Q-5.36 (LSB 1.45519e-11), |x6| <= 988149975 (1.12 bits below INT32_MAX), row shift 16
+ *   output accumulator |acc| <= 47450365341827072; state accumulators |acc_i| <= 576651419165681880, 576433030430031368, 1189909765343896, 5013883697942720, 501516693165504, 90766248523824, 65341313872496
  *   (INT64_MAX = 9223372036854775807; headroom 4.00 bits).
- * |force - float controller| <= 42.7250 N for the same inputs and applied force. */
+ * |force - float controller| <= 42.7244 N for the same inputs and applied force. */
 static const int32_t band2_out_coef[BAND2_NX + BAND2_NY] = {
-    -7970266, -13756900, -161106, 75912,
+    7970266, 13756900, -161106, 75912,
     -92964, 3565, -12192, 78981032,
     -1421344171,
 };
 
 /* BAND2_NX rows of [x0..x6, y0, y1, u] */
 static const int32_t band2_state_coef[BAND2_NX * (BAND2_NX + BAND2_NY + 1)] = {
-    268386730, 115387, 0, 0, 0, 0, 0, 932792, -1448960936, -213529,
-    -18918, 268386730, 0, 0, 0, 0, 0, 173357, 1107307920, -15899,
-    0, 0, 464057, 67556, 0, 0, 0, 1442204936, -29635253, 3352065,
-    0, 0, -452815, 1856227, 0, 0, 0, 1678725684, -1198044, 13734537,
-    0, 0, 0, 0, 213211, 0, 0, -1266997840, -20827704, -96672616,
-    0, 0, 0, 0, 0, 32743, 0, 35124927, 1866591, -1282603552,
-    0, 0, 0, 0, 0, 0, 502, 154993, 1941592155, -42407098,
+    268386730, 115387, 0, 0, 0, 0, 0, -932792, 1448960935, 213529,
+    -18918, 268386730, 0, 0, 0, 0, 0, -173357, -1107307920, 15899,
+    0, 0, 464057, 67556, 0, 0, 0, 1442204943, -29635253, 3352065,
+    0, 0, -452815, 1856227, 0, 0, 0, 1678725702, -1198044, 13734536,
+    0, 0, 0, 0, 213211, 0, 0, -1266997849, -20827704, -96672616,
+    0, 0, 0, 0, 0, 32743, 0, 35124928, 1866591, -1282603554,
+    0, 0, 0, 0, 0, 0, 502, 154993, 1941592156, -42407098,
 };
 
 static const uint8_t band2_state_shift[BAND2_NX] = BAND2_STATE_SHIFTS;

@@ -2,6 +2,7 @@
  * vehicle paper.toml sha256 962f91d431a5c9bc51386e593addaa190200ba916fc0fd40e352f5b13227443c
  * dbc     suspension.dbc sha256 bd773afcc22adbfaf652cb7b233d0ce4c57b0dd725b31bd852350191c1fd5c8f
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
+ * numerics OpenBLAS Haswell, NumPy 2.4.6 SIMD X86_V3, 1 BLAS thread(s)
  */
 /* Load-scheduled controller tables: one per payload band of
  * paper.toml's [schedule], with the payload estimator's constants

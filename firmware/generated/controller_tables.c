@@ -2,14 +2,15 @@
  * vehicle paper.toml sha256 962f91d431a5c9bc51386e593addaa190200ba916fc0fd40e352f5b13227443c
  * dbc     suspension.dbc sha256 bd773afcc22adbfaf652cb7b233d0ce4c57b0dd725b31bd852350191c1fd5c8f
  * tools   numpy 2.4.6, scipy 1.17.1, control 0.10.2, slycot 0.7.1, cantools 45.1.0
+ * numerics OpenBLAS Haswell, NumPy 2.4.6 SIMD X86_V3, 1 BLAS thread(s)
  */
 /* Proven for any int16 inputs, |u| <= CTRL_FORCE_LIMIT_RAW (l1):
  *   x0: Q7.24 (LSB 5.96046e-08), |x0| <= 846305014 (1.34 bits below INT32_MAX), row shift 28
  *   x1: Q8.23 (LSB 1.19209e-07), |x1| <= 644163476 (1.74 bits below INT32_MAX), row shift 29
- *   x2: Q0.31 (LSB 4.65661e-10), |x2| <= 1068172115 (1.01 bits below INT32_MAX), row shift 21
+ *   x2: Q0.31 (LSB 4.65661e-10), |x2| <= 1068172117 (1.01 bits below INT32_MAX), row shift 21
  *   x3: Q0.31 (LSB 4.65661e-10), |x3| <= 825319475 (1.38 bits below INT32_MAX), row shift 19
  *   x4: Q-7.38 (LSB 3.63798e-12), |x4| <= 1042422080 (1.04 bits below INT32_MAX), row shift 16
- *   output accumulator |acc| <= 172156917324808192; state accumulators |acc_i| <= 576650612259818856, 1152865308117349600, 5288480400397136, 1165265960424512, 68924988350952
+ *   output accumulator |acc| <= 172156917324808192; state accumulators |acc_i| <= 576650612259818856, 1152865308117349600, 5288480399512400, 1165265960490048, 68924988383720
  *   (INT64_MAX = 9223372036854775807; headroom 3.00 bits).
  * |force - float controller| <= 8.8213 N for the same inputs and applied force. */
 #include "controller_tables.h"
@@ -23,9 +24,9 @@ static const int32_t out_coef[CTRL_NX + CTRL_NY] = {
 static const int32_t state_coef[CTRL_NX * (CTRL_NX + CTRL_NY + 1)] = {
     268388029, 115143, 0, 0, 0, -6440890, 1349342439, 967423,
     -37972, 536776059, 0, 0, 0, 513053, -2012210964, -87924,
-    0, 0, 1822122, 615039, 0, 1483698415, 172826959, -29065390,
-    0, 0, -54937, 455530, 0, -2049176684, 50143330, -17060440,
-    0, 0, 0, 0, 551, -81826234, -1972750718, -27823151,
+    0, 0, 1822122, 615039, 0, 1483698388, 172826959, -29065390,
+    0, 0, -54937, 455530, 0, -2049176686, 50143330, -17060440,
+    0, 0, 0, 0, 551, -81826234, -1972750719, -27823151,
 };
 
 static const uint8_t state_shift[CTRL_NX] = CTRL_STATE_SHIFTS;

@@ -280,7 +280,8 @@ def fixture_result() -> SimpleNamespace:
     proof = SimpleNamespace(state_headroom_bits=(11.07, 10.07), acc_headroom_bits=26.5)
     quantized = SimpleNamespace(tables=tables, proof=proof, realization="modal")
     return SimpleNamespace(vehicle=vehicle, protocol=proto, quantized=quantized,
-                           firmware_controller="c1", promise_N=1.25, schedule=None)
+                           firmware_controller="c1", promise_N=1.25, schedule=None,
+                           numerics="the fixture's floating point")
 
 
 def test_emitter_output_is_byte_for_byte_the_committed_golden():
