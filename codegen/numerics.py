@@ -89,26 +89,27 @@ def _openblas_cores() -> list[str]:
     return sorted(cores) or ["unknown"]
 
 
-def state() -> str:
-    """What this process computes with, e.g. ``OpenBLAS Haswell, NumPy SIMD X86_V3, 1 BLAS
-    thread`` (loads NumPy, SciPy's LAPACK and Slycot, whose OpenBLAS copies it reads)."""
+def _describe(cores: str, simd: str, threads: str) -> str:
+    """The one wording of :func:`state` and :func:`pinned`."""
     import numpy
+    return f"OpenBLAS {cores}, NumPy {numpy.__version__} SIMD {simd}, {threads} BLAS thread(s)"
+
+
+def state() -> str:
+    """What this process computes with, e.g. ``OpenBLAS Haswell, NumPy 2.4.6 SIMD X86_V3, 1 BLAS
+    thread(s)`` (loads NumPy, SciPy's LAPACK and Slycot, whose OpenBLAS copies it reads)."""
     import scipy.linalg  # noqa: F401  (each of the three brings its own OpenBLAS)
     import slycot  # noqa: F401
     from numpy._core._multiarray_umath import __cpu_features__ as features
 
     simd = [f for f in ("X86_V2", NUMPY_LEVEL, *NUMPY_ABOVE) if features.get(f)]
-    level = simd[-1] if simd else platform.machine()
-    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
-    return (f"OpenBLAS {'+'.join(_openblas_cores())}, NumPy {numpy.__version__} SIMD {level}, "
-            f"{threads} BLAS thread(s)")
+    return _describe("+".join(_openblas_cores()), simd[-1] if simd else platform.machine(),
+                     os.environ.get("OPENBLAS_NUM_THREADS", "default"))
 
 
 def pinned() -> str:
     """:func:`state` as it reads with every pin in effect."""
-    import numpy
-    return (f"OpenBLAS {OPENBLAS_CORE}, NumPy {numpy.__version__} SIMD {NUMPY_LEVEL}, "
-            f"{PINS['OPENBLAS_NUM_THREADS']} BLAS thread(s)")
+    return _describe(OPENBLAS_CORE, NUMPY_LEVEL, PINS["OPENBLAS_NUM_THREADS"])
 
 
 def require() -> None:

@@ -2,8 +2,8 @@
 
 Every file starts with the same banner: the SHA-256 of the vehicle file and of the DBC and the
 versions of the tools whose output it depends on, and the floating point the design ran on
-(``codegen.numerics``); nothing time-dependent. :func:`render` builds all
-files in memory; :func:`write` replaces them only after every one has been rendered, all or none
+(``codegen.numerics``); nothing time-dependent. :func:`render` builds all files in memory;
+:func:`write` replaces them only after every one has been rendered, all or none
 (:func:`codegen.files.write_files_atomic`), so a failed run leaves the previous output untouched;
 :func:`stale` compares without writing.
 """
